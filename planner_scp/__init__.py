@@ -1,0 +1,36 @@
+"""planner_scp: learning-accelerated GuSTO trajectory planning for Astrobee.
+
+The core (problem, dynamics, qp, gusto, guesses, result, feasibility) imports without ROS;
+``planner_scp.node`` is the ROS 2 adapter over it. Top-level names load lazily so that
+``import planner_scp.problem`` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "Box": "planner_scp.problem",
+    "Environment": "planner_scp.problem",
+    "Limits": "planner_scp.problem",
+    "PlanProblem": "planner_scp.problem",
+    "ProblemError": "planner_scp.problem",
+    "RobotModel": "planner_scp.problem",
+    "State": "planner_scp.problem",
+    "load_environment": "planner_scp.problem",
+    "load_problem": "planner_scp.problem",
+    "GustoConfig": "planner_scp.gusto",
+    "plan": "planner_scp.gusto",
+    "PlanResult": "planner_scp.result",
+    "PlanStatus": "planner_scp.result",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'planner_scp' has no attribute {name!r}")

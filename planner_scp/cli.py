@@ -1,0 +1,108 @@
+"""``planner-scp`` command line: ``solve`` here; other packages add subcommands.
+
+Subcommands from elsewhere (choreographer_sim's ``mission`` and ``analyze``, the learning
+pipeline's ``dataset``/``train``/``evaluate``) register through the ``planner_scp.cli``
+entry-point group or the built-in list below, each a function ``register(subparsers)``, so the
+core never imports them eagerly. Bad input exits with status 2 and one line naming the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from importlib.metadata import entry_points
+from typing import Callable, Sequence
+
+from planner_scp.problem import ProblemError
+
+#: modules that add subcommands (imported lazily; a missing optional dependency only hides them)
+BUILTIN_SUBCOMMANDS = (
+    "planner_scp.learning.cli",
+    "choreographer_sim.cli",
+)
+
+
+def _parse_override(text: str) -> tuple[str, object]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
+    key, value = text.split("=", 1)
+    import yaml
+
+    return key.strip(), yaml.safe_load(value)
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    from planner_scp.gusto import GustoConfig, plan
+    from planner_scp.problem import load_problem, problem_from_dict
+
+    problem = load_problem(args.problem)
+    if args.num_knots is not None or args.horizon is not None:
+        data = problem.to_dict()
+        if args.num_knots is not None:
+            data["num_knots"] = args.num_knots
+        if args.horizon is not None:
+            data["horizon_s"] = args.horizon
+        problem = problem_from_dict(data)
+    config = GustoConfig().with_overrides(dict(args.set or []), field_prefix="--set")
+    result = plan(problem, config, initial_guess=args.initial_guess)
+    if args.output:
+        result.save(args.output)
+    print(f"{result.status.value}: {result.message}; cost {result.cost:.6g}, {result.scp_iterations} SCP / "
+          f"{result.qp_iterations} QP iterations, {result.solve_time_s:.3f} s "
+          f"({result.qp_time_s:.3f} s in OSQP), initial guess {result.initial_guess}")
+    return 0 if result.solved else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="planner-scp", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    solve = sub.add_parser("solve", help="solve one problem file and write the solution file")
+    solve.add_argument("problem", help="problem file (YAML or JSON)")
+    solve.add_argument("-o", "--output", help="solution file (JSON) to write")
+    solve.add_argument("--initial-guess", default="cold", help="cold | nn | auto (default: cold)")
+    solve.add_argument("--num-knots", type=int, help="override the problem's N")
+    solve.add_argument("--horizon", type=float, help="override the problem's horizon (s)")
+    solve.add_argument("--set", action="append", type=_parse_override, metavar="NAME=VALUE",
+                       help="GustoConfig override, e.g. --set max_iterations=10 (repeatable)")
+    solve.set_defaults(func=_cmd_solve)
+    for register in _registrars():
+        register(sub)
+    return parser
+
+
+def _registrars() -> list[Callable]:
+    found: list[Callable] = []
+    names = set()
+    for module in BUILTIN_SUBCOMMANDS:
+        try:
+            found.append(importlib.import_module(module).register)
+            names.add(module)
+        except ImportError:
+            continue
+    try:
+        for ep in entry_points(group="planner_scp.cli"):
+            if ep.module not in names:
+                found.append(ep.load())
+    except Exception:  # a broken third-party plugin must not break the core CLI
+        pass
+    return found
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ProblemError as exc:
+        print(f"planner-scp: invalid input: {exc}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"planner-scp: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""Astrobee 6-DOF rigid-body dynamics, its Jacobians and the discretisation GuSTO uses.
+
+State ``x = (r, v, q, w)`` (13), control ``u = (F, M)`` (6), see the README conventions:
+
+    r' = v,  v' = F / m,  q' = 1/2 q (x) (w, 0),  w' = J^-1 (M - w x J w)
+
+Discretisation: controls are held constant over each interval (zero-order hold) and one
+classical Runge-Kutta 4 step maps ``x_k`` to ``x_{k+1}``. RK4 is exact for the translational
+double integrator (a quadratic in time) and fourth-order accurate for the attitude; its
+Jacobians are propagated through the four stages, so the linearisation GuSTO uses is the
+exact derivative of the discrete map. All functions are vectorised over leading axes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner_scp.problem import RobotModel
+
+NX = 13
+NU = 6
+R, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
+F, M = slice(0, 3), slice(3, 6)
+
+
+def _omega_matrix(w: np.ndarray) -> np.ndarray:
+    """Omega(w) (..., 4, 4) with ``q (x) (w, 0) = Omega(w) q``."""
+    wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
+    z = np.zeros_like(wx)
+    return np.stack([
+        np.stack([z, wz, -wy, wx], -1),
+        np.stack([-wz, z, wx, wy], -1),
+        np.stack([wy, -wx, z, wz], -1),
+        np.stack([-wx, -wy, -wz, z], -1),
+    ], -2)
+
+
+def _xi_matrix(q: np.ndarray) -> np.ndarray:
+    """Xi(q) (..., 4, 3) with ``q (x) (w, 0) = Xi(q) w``."""
+    qx, qy, qz, qw = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([
+        np.stack([qw, -qz, qy], -1),
+        np.stack([qz, qw, -qx], -1),
+        np.stack([-qy, qx, qw], -1),
+        np.stack([-qx, -qy, -qz], -1),
+    ], -2)
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    z = np.zeros_like(ax)
+    return np.stack([
+        np.stack([z, -az, ay], -1),
+        np.stack([az, z, -ax], -1),
+        np.stack([-ay, ax, z], -1),
+    ], -2)
+
+
+def continuous(x: np.ndarray, u: np.ndarray, robot: RobotModel) -> np.ndarray:
+    """x' = f(x, u)."""
+    x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+    J = robot.inertia
+    w = x[..., W]
+    out = np.empty(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]) + (NX,))
+    out[..., R] = x[..., V]
+    out[..., V] = u[..., F] / robot.mass
+    out[..., Q] = 0.5 * np.einsum("...ij,...j->...i", _omega_matrix(w), x[..., Q])
+    out[..., W] = (u[..., M] - np.cross(w, J * w)) / J
+    return out
+
+
+def continuous_jacobians(x: np.ndarray, u: np.ndarray, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """(df/dx (..., 13, 13), df/du (..., 13, 6))."""
+    x = np.asarray(x, dtype=float)
+    shape = x.shape[:-1]
+    J = robot.inertia
+    w = x[..., W]
+    A = np.zeros(shape + (NX, NX))
+    B = np.zeros(shape + (NX, NU))
+    eye3 = np.eye(3)
+    A[..., R, V] = eye3
+    A[..., Q, Q] = 0.5 * _omega_matrix(w)
+    A[..., Q, W] = 0.5 * _xi_matrix(x[..., Q])
+    # d/dw of -(w x Jw) = -(skew(w) J - skew(J w))
+    A[..., W, W] = -(_skew(w) * J[None, :] - _skew(J * w)) / J[:, None]
+    B[..., V, F] = eye3 / robot.mass
+    B[..., W, M] = np.diag(1.0 / J)
+    return A, B
+
+
+def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, robot: RobotModel) -> np.ndarray:
+    """One RK4 step of length ``dt`` with ``u`` held constant."""
+    k1 = continuous(x, u, robot)
+    k2 = continuous(x + 0.5 * dt * k1, u, robot)
+    k3 = continuous(x + 0.5 * dt * k2, u, robot)
+    k4 = continuous(x + dt * k3, u, robot)
+    return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def discretize(x: np.ndarray, u: np.ndarray, dt: float, robot: RobotModel
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete map and its Jacobians at ``(x, u)``: ``(psi (K,13), Ad (K,13,13), Bd (K,13,6))``.
+
+    ``x_{k+1} ~ psi + Ad (x - x_ref) + Bd (u - u_ref)``.
+    """
+    x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+    eye = np.eye(NX)
+    h = dt
+    k1 = continuous(x, u, robot)
+    A1, B1 = continuous_jacobians(x, u, robot)
+    x2 = x + 0.5 * h * k1
+    k2 = continuous(x2, u, robot)
+    A2, B2 = continuous_jacobians(x2, u, robot)
+    dk2x = A2 @ (eye + 0.5 * h * A1)
+    dk2u = A2 @ (0.5 * h * B1) + B2
+    x3 = x + 0.5 * h * k2
+    k3 = continuous(x3, u, robot)
+    A3, B3 = continuous_jacobians(x3, u, robot)
+    dk3x = A3 @ (eye + 0.5 * h * dk2x)
+    dk3u = A3 @ (0.5 * h * dk2u) + B3
+    x4 = x + h * k3
+    k4 = continuous(x4, u, robot)
+    A4, B4 = continuous_jacobians(x4, u, robot)
+    dk4x = A4 @ (eye + h * dk3x)
+    dk4u = A4 @ (h * dk3u) + B4
+    psi = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    Ad = eye + h / 6.0 * (A1 + 2 * dk2x + 2 * dk3x + dk4x)
+    Bd = h / 6.0 * (B1 + 2 * dk2u + 2 * dk3u + dk4u)
+    return psi, Ad, Bd
+
+
+def rollout(x0: np.ndarray, u: np.ndarray, dt: float, robot: RobotModel, substeps: int = 1,
+            renormalize: bool = False) -> np.ndarray:
+    """Integrate controls ``u`` (N, 6), each held for ``dt``, from ``x0``: states (N+1, 13).
+
+    ``substeps`` RK4 steps per interval; used by the feasibility check and the simulator.
+    """
+    u = np.asarray(u, dtype=float)
+    xs = np.empty((u.shape[0] + 1, NX))
+    xs[0] = x0
+    h = dt / substeps
+    x = np.array(x0, dtype=float)
+    for k in range(u.shape[0]):
+        for _ in range(substeps):
+            x = rk4_step(x, u[k], h, robot)
+            if renormalize:
+                x[Q] /= np.linalg.norm(x[Q])
+        xs[k + 1] = x
+    return xs

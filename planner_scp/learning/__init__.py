@@ -1,0 +1,1 @@
+"""Learned warm starts: problem sampler, dataset generation, polynomial targets, MLP, training, evaluation."""

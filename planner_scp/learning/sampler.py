@@ -1,0 +1,104 @@
+"""Seeded problem sampler with the paper's distributions and category labels.
+
+Start and goal positions are uniform in the environment's sampling workspace, attitudes
+uniform over SO(3) (planar environments: uniform yaw), velocities zero. Categories:
+
+* ``TransOnly``      goal attitude = start attitude, no obstacle;
+* ``Trans+RotOnly``  independent attitudes, no obstacle;
+* ``Obs_Seen``       one axis-aligned box, size uniform in the environment's training range,
+                     centre within ``obstacle_offset_max`` of the workspace origin;
+* ``Obs_OOD``        evaluation only: a box 1.3-1.8x larger than the largest training size, or
+                     centred 1-1.6x ``obstacle_offset_max`` away from the origin.
+
+Samples whose start or goal collides with the obstacle (closer than radius + clearance) are
+redrawn. The same ``(environment, category, seed, index)`` always gives the same problem.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner_scp.problem import Box, Environment, PlanProblem, ProblemError, State, load_environment
+from planner_scp.quaternion import yaw_quaternion
+
+CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
+TRAIN_CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen")
+
+
+@dataclass(frozen=True)
+class Sample:
+    problem: PlanProblem
+    category: str
+    index: int
+    seed: int
+
+
+def random_quaternion(rng: np.random.Generator, planar: bool) -> np.ndarray:
+    """Uniform over SO(3) (Shoemake), or uniform yaw when planar; scalar-last."""
+    if planar:
+        return yaw_quaternion(rng.uniform(-np.pi, np.pi))
+    u1, u2, u3 = rng.uniform(size=3)
+    q = np.array([np.sqrt(1 - u1) * np.sin(2 * np.pi * u2), np.sqrt(1 - u1) * np.cos(2 * np.pi * u2),
+                  np.sqrt(u1) * np.sin(2 * np.pi * u3), np.sqrt(u1) * np.cos(2 * np.pi * u3)])
+    return q if q[3] >= 0 else -q
+
+
+def _obstacle(env: Environment, rng: np.random.Generator, ood: bool) -> Box:
+    s = env.sampling
+    smin, smax = np.asarray(s["obstacle_size_min"], float), np.asarray(s["obstacle_size_max"], float)
+    origin = np.asarray(s["origin"], float)
+    reach = float(s["obstacle_offset_max"])
+    planar = env.planar
+    kind = rng.integers(2) if ood else -1
+    if kind == 0:  # larger than anything in training
+        size = smax * rng.uniform(1.3, 1.8, size=3)
+        offset_r = reach * rng.uniform(0, 1) ** (1 / 3)
+    else:
+        size = rng.uniform(smin, smax)
+        offset_r = reach * (rng.uniform(1.0, 1.6) if kind == 1 else rng.uniform(0, 1) ** (1 / 3))
+    direction = rng.normal(size=3)
+    if planar:
+        direction[2] = 0.0
+        size[2] = smax[2]
+    direction /= np.linalg.norm(direction)
+    center = origin + offset_r * direction
+    # keep the box inside the keep-in zone
+    center = np.clip(center, env.keep_in.lo + size / 2, env.keep_in.hi - size / 2)
+    return Box(center - size / 2, center + size / 2)
+
+
+def sample_problem(env: Environment | str, category: str, seed: int, index: int, num_knots: int = 50,
+                   max_tries: int = 1000) -> Sample:
+    """The ``index``-th problem of ``category`` for ``seed`` (reproducible, independent of order)."""
+    if isinstance(env, str):
+        env = load_environment(env)
+    if category not in CATEGORIES:
+        raise ProblemError("category", f"unknown category '{category}' (known: {', '.join(CATEGORIES)})")
+    rng = np.random.default_rng([seed, CATEGORIES.index(category), index, sum(map(ord, env.name))])
+    ws = env.sampling["workspace"]
+    lo, hi = np.asarray(ws["min"], float), np.asarray(ws["max"], float)
+    radius = env.robot.radius
+    for _ in range(max_tries):
+        p0, p1 = rng.uniform(lo, hi), rng.uniform(lo, hi)
+        if np.linalg.norm(p1 - p0) < 0.2:
+            continue
+        q0 = random_quaternion(rng, env.planar)
+        q1 = q0.copy() if category == "TransOnly" else random_quaternion(rng, env.planar)
+        obstacles = []
+        if category.startswith("Obs"):
+            obstacles = [_obstacle(env, rng, ood=category == "Obs_OOD")]
+        try:
+            problem = PlanProblem.create(env, State(p0, q0), State(p1, q1), obstacles, num_knots=num_knots,
+                                         robot_radius=radius, name=f"{env.name}-{category}-{seed}-{index}")
+        except ProblemError:
+            continue  # start or goal collides, or leaves the keep-in zone: redraw
+        return Sample(problem, category, index, seed)
+    raise RuntimeError(f"could not sample a valid {category} problem in {env.name} after {max_tries} tries")
+
+
+def sample_set(env: Environment | str, categories: tuple[str, ...], per_category: int, seed: int,
+               num_knots: int = 50, start_index: int = 0) -> list[Sample]:
+    return [sample_problem(env, c, seed, i, num_knots) for c in categories
+            for i in range(start_index, start_index + per_category)]

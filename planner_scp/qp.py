@@ -1,0 +1,429 @@
+"""GuSTO's convex subproblem (paper eq. 2) as one OSQP problem whose sparsity never changes.
+
+Decision vector ``z = [x_0..x_N, u_0..u_{N-1}, s_tr_1..s_tr_N, s_obs_(k,j)]`` in *scaled*
+coordinates (see :class:`Scaling`): positions relative to the start and divided by a length
+scale, velocities by ``v_max``, rates by ``w_max``, forces by ``F_max``, moments by ``M_max``.
+
+Constraint blocks (rows of ``A``; ``l <= A z <= u``):
+
+* bounds   identity on x and u: initial state, keep-in box shrunk by the robot radius, terminal
+           position box, zero terminal velocity and rate, planar fixes, per-axis limits;
+* dynamics ``x_{k+1} = psi_k + Ad_k (x_k - xr_k) + Bd_k (u_k - ur_k)`` (hard);
+* attitude vector part of ``q_goal^* (x) q_N`` inside ``+-sin(tol/2)/sqrt(3)`` (linear in q_N, exact);
+* norms    ``||v||, ||w||, ||F||, ||M||``: 7 fixed directions (cube faces and diagonals) plus the
+           tangent plane at the reference, an outer polytope exact at convergence;
+* trust    ``|x_k - xr_k|_inf <= Delta + s_tr_k`` (penalised trust region, paper's olive term);
+* keep-out ``sd(r_ref) + n . (r - r_ref) + s_obs >= d_safe`` (penalised, paper's purple term);
+* slacks   ``s >= 0``.
+
+Cost ``sum_k u_k^T R u_k dt / (F_max^2 T) + omega (sum s_tr + sum s_obs)``. The pattern is
+built once per plan; each SCP iteration rewrites values in place (``update(Ax=, q=, l=, u=)``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from planner_scp.dynamics import NU, NX, Q, R, V, W
+from planner_scp.problem import PlanProblem
+from planner_scp.quaternion import conjugate, left_matrix
+
+INF = 1e30
+
+#: unit directions of the fixed part of the norm polytope: cube faces and cube diagonals
+NORM_DIRECTIONS = np.vstack([np.eye(3), np.array([[1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1]]) / np.sqrt(3.0)])
+
+# structural non-zeros of the discrete Jacobians (see dynamics.discretize)
+_AD_BLOCKS = [(R, R, "diag"), (R, V, "diag"), (V, V, "diag"), (Q, Q, "full"), (Q, W, "full"), (W, W, "full")]
+_BD_BLOCKS = [(R, slice(0, 3), "diag"), (V, slice(0, 3), "diag"), (Q, slice(3, 6), "full"), (W, slice(3, 6), "full")]
+
+
+def _pattern(blocks: list) -> tuple[np.ndarray, np.ndarray]:
+    rows, cols = [], []
+    for rs, cs, kind in blocks:
+        r = np.arange(rs.start, rs.stop)
+        c = np.arange(cs.start, cs.stop)
+        if kind == "diag":
+            rows.append(r)
+            cols.append(c)
+        else:
+            rr, cc = np.meshgrid(r, c, indexing="ij")
+            rows.append(rr.ravel())
+            cols.append(cc.ravel())
+    return np.concatenate(rows), np.concatenate(cols)
+
+
+AD_PATTERN = _pattern(_AD_BLOCKS)
+BD_PATTERN = _pattern(_BD_BLOCKS)
+
+
+class QPStatus(IntEnum):
+    """Outcome of one subproblem solve, mapped from OSQP's status."""
+
+    SOLVED = 1
+    SOLVED_INACCURATE = 2
+    MAX_ITERATIONS = 3
+    INFEASIBLE = 4
+    ERROR = 5
+
+
+def _map_status(status_val: int) -> QPStatus:
+    s = osqp.SolverStatus
+    if status_val == s.OSQP_SOLVED:
+        return QPStatus.SOLVED
+    if status_val == s.OSQP_SOLVED_INACCURATE:
+        return QPStatus.SOLVED_INACCURATE
+    if status_val in (s.OSQP_MAX_ITER_REACHED, s.OSQP_TIME_LIMIT_REACHED):
+        return QPStatus.MAX_ITERATIONS
+    if status_val in (s.OSQP_PRIMAL_INFEASIBLE, s.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+                      s.OSQP_DUAL_INFEASIBLE, s.OSQP_DUAL_INFEASIBLE_INACCURATE):
+        return QPStatus.INFEASIBLE
+    return QPStatus.ERROR
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Affine map between physical and scaled variables: ``x = offset + scale * x_scaled``."""
+
+    x_offset: np.ndarray
+    x_scale: np.ndarray
+    u_scale: np.ndarray
+    length: float
+
+    @staticmethod
+    def for_problem(problem: PlanProblem, enabled: bool = True) -> "Scaling":
+        if not enabled:
+            return Scaling(np.zeros(NX), np.ones(NX), np.ones(NU), 1.0)
+        lim = problem.limits
+        length = max(float(np.linalg.norm(problem.goal.position - problem.start.position)), 0.25)
+        x_offset = np.zeros(NX)
+        x_offset[R] = problem.start.position
+        x_scale = np.concatenate([np.full(3, length), np.full(3, lim.v_max), np.ones(4), np.full(3, lim.w_max)])
+        u_scale = np.concatenate([np.full(3, lim.f_max), np.full(3, lim.m_max)])
+        return Scaling(x_offset, x_scale, u_scale, length)
+
+    def scale_x(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.x_offset) / self.x_scale
+
+    def unscale_x(self, xs: np.ndarray) -> np.ndarray:
+        return self.x_offset + self.x_scale * xs
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """Everything the subproblem needs about the reference ``(x_ref, u_ref)``."""
+
+    x_ref: np.ndarray  # (N+1, 13)
+    u_ref: np.ndarray  # (N, 6)
+    psi: np.ndarray  # (N, 13) discrete map at the reference
+    Ad: np.ndarray  # (N, 13, 13)
+    Bd: np.ndarray  # (N, 13, 6)
+    sd: np.ndarray  # (N, n_obs) signed distance of r_ref_k, k = 1..N
+    sd_grad: np.ndarray  # (N, n_obs, 3)
+
+
+@dataclass
+class QPSolution:
+    status: QPStatus
+    x: np.ndarray  # physical (N+1, 13)
+    u: np.ndarray  # physical (N, 6)
+    trust_slack: np.ndarray  # (N,), scaled units
+    obstacle_slack: np.ndarray  # (N, n_obs), scaled units (metres / length)
+    iterations: int
+    osqp_time_s: float
+    objective: float
+
+
+class ConvexSubproblem:
+    """The QP of one plan: pattern and OSQP workspace built once, values updated per iteration."""
+
+    def __init__(self, problem: PlanProblem, lin: Linearization, trust_region: float, penalty: float,
+                 osqp_settings: dict, scale_variables: bool = True):
+        self.problem = problem
+        self.scaling = Scaling.for_problem(problem, scale_variables)
+        N, n_obs = problem.num_knots, len(problem.obstacles)
+        self.N, self.n_obs = N, n_obs
+        # variable offsets
+        self.nX = NX * (N + 1)
+        self.off_u = self.nX
+        self.off_tr = self.off_u + NU * N
+        self.off_ob = self.off_tr + N
+        self.nz = self.off_ob + N * n_obs
+        self._build_pattern()
+        self._fill_constant()
+        self._fill(lin, trust_region, penalty)
+        matrix = self._matrix()
+        #: wall time spent inside OSQP calls (setup, update, warm_start, solve) not yet reported
+        self.osqp_time_s = 0.0
+        t0 = time.perf_counter()
+        self.solver = osqp.OSQP()
+        self.solver.setup(self.P, self.q, matrix, self.l, self.u, **osqp_settings)
+        self.osqp_time_s += time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ pattern
+    def xi(self, k, i) -> np.ndarray:
+        return NX * np.asarray(k)[..., None] + np.asarray(i)
+
+    def ui(self, k, j) -> np.ndarray:
+        return self.off_u + NU * np.asarray(k)[..., None] + np.asarray(j)
+
+    def _build_pattern(self) -> None:
+        N, n_obs = self.N, self.n_obs
+        rows, cols = [], []
+        self.blocks: dict[str, slice] = {}  # COO entry ranges
+        self.row_blocks: dict[str, slice] = {}
+        nrow = 0
+        nnz = 0
+
+        def add(name: str, r: np.ndarray, c: np.ndarray, n_rows: int) -> None:
+            nonlocal nrow, nnz
+            rows.append(r.ravel() + nrow)
+            cols.append(c.ravel())
+            self.blocks[name] = slice(nnz, nnz + r.size)
+            self.row_blocks[name] = slice(nrow, nrow + n_rows)
+            nnz += r.size
+            nrow += n_rows
+
+        # bounds: identity on x and u
+        n_xu = self.nX + NU * N
+        add("bounds", np.arange(n_xu), np.arange(n_xu), n_xu)
+        # dynamics: rows 13k..13k+12 for k = 0..N-1
+        k = np.arange(N)
+        r_next = (NX * k[:, None] + np.arange(NX)).ravel()
+        c_next = self.xi(k + 1, np.arange(NX)).ravel()
+        ar, ac = AD_PATTERN
+        r_a = (NX * k[:, None] + ar).ravel()
+        c_a = self.xi(k, ac).ravel()
+        br, bc = BD_PATTERN
+        r_b = (NX * k[:, None] + br).ravel()
+        c_b = self.ui(k, bc).ravel()
+        dyn_start = nnz
+        add("dyn_next", r_next, c_next, 0)
+        add("dyn_A", r_a, c_a, 0)
+        add("dyn_B", r_b, c_b, NX * N)
+        self.row_blocks["dyn"] = slice(self.row_blocks["dyn_B"].start, self.row_blocks["dyn_B"].stop)
+        del dyn_start
+        # terminal attitude: 3 rows x 4 quaternion components of x_N
+        add("att", np.repeat(np.arange(3), 4), np.tile(self.xi(N, np.arange(6, 10)).ravel(), 3), 3)
+        # norm polytopes: (7 fixed + 1 tangent) rows per vector per knot
+        nd = NORM_DIRECTIONS.shape[0] + 1
+        for name, first_cols in (("norm_v", self.xi(np.arange(1, N + 1), np.arange(3, 6))),
+                                 ("norm_w", self.xi(np.arange(1, N + 1), np.arange(10, 13))),
+                                 ("norm_f", self.ui(np.arange(N), np.arange(0, 3))),
+                                 ("norm_m", self.ui(np.arange(N), np.arange(3, 6)))):
+            n_vec = first_cols.shape[0]
+            r = np.repeat(np.arange(n_vec * nd), 3)
+            c = np.repeat(first_cols, nd, axis=0).ravel()
+            add(name, r, c, n_vec * nd)
+        # trust region: for k = 1..N, each of 13 components: x - s <= xr + D and x + s >= xr - D
+        kk = np.arange(1, N + 1)
+        xcols = self.xi(kk, np.arange(NX)).ravel()
+        scols = np.repeat(self.off_tr + kk - 1, NX)
+        n_tr = NX * N
+        r = np.concatenate([np.arange(n_tr), np.arange(n_tr), n_tr + np.arange(n_tr), n_tr + np.arange(n_tr)])
+        c = np.concatenate([xcols, scols, xcols, scols])
+        add("trust", r, c, 2 * n_tr)
+        # keep-out: row (k, j): n . r_k + s_kj
+        if n_obs:
+            kj_k = np.repeat(kk, n_obs)
+            kj_j = np.tile(np.arange(n_obs), N)
+            rcols = self.xi(kj_k, np.arange(3))
+            r = np.repeat(np.arange(N * n_obs), 4)
+            c = np.column_stack([rcols, self.off_ob + (kj_k - 1) * n_obs + kj_j]).ravel()
+            add("obs", r, c, N * n_obs)
+        # slacks >= 0
+        n_s = self.nz - self.off_tr
+        add("slack", np.arange(n_s), self.off_tr + np.arange(n_s), n_s)
+        self.n_rows = nrow
+        self.coo_rows = np.concatenate(rows)
+        self.coo_cols = np.concatenate(cols)
+        self.vals = np.zeros(self.coo_rows.size)
+        # permutation COO -> CSC data order (no duplicate entries by construction)
+        marker = sp.csc_matrix((np.arange(1, self.vals.size + 1, dtype=float), (self.coo_rows, self.coo_cols)),
+                               shape=(self.n_rows, self.nz))
+        marker.sort_indices()
+        if marker.nnz != self.vals.size:
+            raise AssertionError("duplicate entries in the QP pattern")
+        self.perm = marker.data.astype(np.int64) - 1
+        self.csc_indices, self.csc_indptr = marker.indices.copy(), marker.indptr.copy()
+        self.l = np.full(self.n_rows, -INF)
+        self.u = np.full(self.n_rows, INF)
+
+    def _matrix(self) -> sp.csc_matrix:
+        return sp.csc_matrix((self.vals[self.perm], self.csc_indices, self.csc_indptr), shape=(self.n_rows, self.nz))
+
+    # ------------------------------------------------------------------ constant values
+    def _fill_constant(self) -> None:
+        pb, sc, N = self.problem, self.scaling, self.N
+        lim, env = pb.limits, pb.environment
+        self.vals[self.blocks["bounds"]] = 1.0
+        self.vals[self.blocks["dyn_next"]] = 1.0
+        self.vals[self.blocks["slack"]] = 1.0
+        # trust region coefficients: +1 on x, -1/+1 on the slack
+        n_tr = NX * N
+        tr = self.vals[self.blocks["trust"]]
+        tr[:n_tr] = 1.0
+        tr[n_tr:2 * n_tr] = -1.0
+        tr[2 * n_tr:] = 1.0
+        self.vals[self.blocks["trust"]] = tr
+        # attitude rows: vector part of q_goal^* (x) q_N
+        Lg = left_matrix(conjugate(pb.goal.orientation))[:3]
+        self.vals[self.blocks["att"]] = Lg.ravel()
+        s_att = np.sin(pb.goal_attitude_tolerance / 2) / np.sqrt(3.0)
+        ra = self.row_blocks["att"]
+        self.l[ra], self.u[ra] = -s_att, s_att
+        # fixed norm directions; tangent rows start as the first axis (redundant) until linearised
+        nd = NORM_DIRECTIONS.shape[0] + 1
+        dirs = np.vstack([NORM_DIRECTIONS, [1.0, 0.0, 0.0]])
+        for name, limit, scale in (("norm_v", lim.v_max, sc.x_scale[3]), ("norm_w", lim.w_max, sc.x_scale[10]),
+                                   ("norm_f", lim.f_max, sc.u_scale[0]), ("norm_m", lim.m_max, sc.u_scale[3])):
+            blk = self.vals[self.blocks[name]].reshape(-1, nd, 3)
+            blk[:] = dirs
+            self.vals[self.blocks[name]] = blk.ravel()
+            rows = self.row_blocks[name]
+            b = limit / scale
+            lo = np.full((blk.shape[0], nd), -b)
+            lo[:, -1] = -INF
+            self.l[rows] = lo.ravel()
+            self.u[rows] = b
+        self.slack_rows = self.row_blocks["slack"]
+        self.l[self.slack_rows], self.u[self.slack_rows] = 0.0, INF
+        # variable bounds (physical, then scaled)
+        xlo = np.full((N + 1, NX), -np.inf)
+        xhi = np.full((N + 1, NX), np.inf)
+        keep = env.keep_in
+        xlo[1:, R], xhi[1:, R] = keep.lo + pb.robot_radius, keep.hi - pb.robot_radius
+        xlo[1:, V], xhi[1:, V] = -lim.v_max, lim.v_max
+        xlo[1:, Q], xhi[1:, Q] = -1.0, 1.0
+        xlo[1:, W], xhi[1:, W] = -lim.w_max, lim.w_max
+        box = pb.goal_position_tolerance / np.sqrt(3.0)
+        xlo[N, R] = np.maximum(xlo[N, R], pb.goal.position - box)
+        xhi[N, R] = np.minimum(xhi[N, R], pb.goal.position + box)
+        xlo[N, V], xhi[N, V] = 0.0, 0.0
+        xlo[N, W], xhi[N, W] = 0.0, 0.0
+        ulo = np.tile(-np.r_[np.full(3, lim.f_max), np.full(3, lim.m_max)], (N, 1))
+        uhi = -ulo
+        if env.planar:
+            for arr_lo, arr_hi, idx, val in ((xlo, xhi, 2, env.plane_z), (xlo, xhi, 5, 0.0), (xlo, xhi, 6, 0.0),
+                                             (xlo, xhi, 7, 0.0), (xlo, xhi, 10, 0.0), (xlo, xhi, 11, 0.0)):
+                arr_lo[1:, idx] = val
+                arr_hi[1:, idx] = val
+            ulo[:, [2, 3, 4]] = 0.0
+            uhi[:, [2, 3, 4]] = 0.0
+        x0 = pb.start.as_vector()
+        xlo[0], xhi[0] = x0, x0
+        with np.errstate(invalid="ignore"):
+            xlo_s, xhi_s = sc.scale_x(xlo), sc.scale_x(xhi)
+        rb = self.row_blocks["bounds"]
+        lo = np.concatenate([xlo_s.ravel(), (ulo / sc.u_scale).ravel()])
+        hi = np.concatenate([xhi_s.ravel(), (uhi / sc.u_scale).ravel()])
+        self.l[rb] = np.nan_to_num(lo, neginf=-INF, posinf=INF)
+        self.u[rb] = np.nan_to_num(hi, neginf=-INF, posinf=INF)
+        # cost: 1/2 z^T P z with P = 2 R S_u^2 dt / (F_max^2 T), R = I
+        diag = np.zeros(self.nz)
+        j_scale = lim.f_max ** 2 * pb.dt  # a knot at full force costs 1
+        diag[self.off_u:self.off_tr] = np.tile(2.0 * sc.u_scale ** 2 * pb.dt / j_scale, N)
+        self.cost_scale = j_scale
+        self.P = sp.diags(diag, format="csc")
+        self.q = np.zeros(self.nz)
+
+    # ------------------------------------------------------------------ per-iteration values
+    def _fill(self, lin: Linearization, trust_region: float, penalty: float) -> None:
+        sc, N = self.scaling, self.N
+        xs, us = sc.x_scale, sc.u_scale
+        # dynamics in scaled variables: xs_{k+1} - S^-1 Ad S xs_k - S^-1 Bd Su us_k = S^-1 (c + Ad off - off)
+        ar, ac = AD_PATTERN
+        br, bc = BD_PATTERN
+        self.vals[self.blocks["dyn_A"]] = -(lin.Ad[:, ar, ac] * xs[ac] / xs[ar]).ravel()
+        self.vals[self.blocks["dyn_B"]] = -(lin.Bd[:, br, bc] * us[bc] / xs[br]).ravel()
+        c = lin.psi - np.einsum("kij,kj->ki", lin.Ad, lin.x_ref[:-1]) - np.einsum("kij,kj->ki", lin.Bd, lin.u_ref)
+        off = sc.x_offset
+        rhs = (c + lin.Ad @ off - off) / xs
+        rd = self.row_blocks["dyn"]
+        self.l[rd] = rhs.ravel()
+        self.u[rd] = rhs.ravel()
+        # tangent planes of the norm polytopes at the reference
+        nd = NORM_DIRECTIONS.shape[0] + 1
+        for name, ref in (("norm_v", lin.x_ref[1:, V]), ("norm_w", lin.x_ref[1:, W]),
+                          ("norm_f", lin.u_ref[:, 0:3]), ("norm_m", lin.u_ref[:, 3:6])):
+            norm = np.linalg.norm(ref, axis=1, keepdims=True)
+            tangent = np.where(norm > 1e-9, ref / np.maximum(norm, 1e-300), np.array([1.0, 0.0, 0.0]))
+            blk = self.vals[self.blocks[name]].reshape(-1, nd, 3)
+            blk[:, -1, :] = tangent
+            self.vals[self.blocks[name]] = blk.ravel()
+        # trust region bounds around the scaled reference
+        xr = sc.scale_x(lin.x_ref[1:]).ravel()
+        n_tr = NX * N
+        rt = self.row_blocks["trust"]
+        lo, hi = self.l[rt], self.u[rt]
+        hi[:n_tr], lo[:n_tr] = xr + trust_region, -INF
+        lo[n_tr:], hi[n_tr:] = xr - trust_region, INF
+        self.l[rt], self.u[rt] = lo, hi
+        # keep-out rows: n . r~ + s~ >= (d_safe - sd + n . (r_ref - off)) / L
+        if self.n_obs:
+            n = lin.sd_grad.reshape(-1, 3)
+            obs_vals = self.vals[self.blocks["obs"]].reshape(-1, 4)
+            obs_vals[:, :3] = n
+            obs_vals[:, 3] = 1.0
+            self.vals[self.blocks["obs"]] = obs_vals.ravel()
+            rref = np.repeat(lin.x_ref[1:, R], self.n_obs, axis=0)
+            rhs = (self.problem.safe_distance - lin.sd.ravel() + np.sum(n * (rref - off[R]), axis=1)) / sc.length
+            ro = self.row_blocks["obs"]
+            self.l[ro], self.u[ro] = rhs, INF
+        # penalty weight on all slacks
+        self.q[self.off_tr:] = penalty
+
+    def update(self, lin: Linearization, trust_region: float, penalty: float) -> None:
+        self._fill(lin, trust_region, penalty)
+        ax = self.vals[self.perm]
+        t0 = time.perf_counter()
+        self.solver.update(q=self.q, l=self.l, u=self.u, Ax=ax)
+        self.osqp_time_s += time.perf_counter() - t0
+
+    def update_weights(self, trust_region: float, penalty: float, lin: Linearization) -> None:
+        """Cheaper update after a rejection: only bounds and costs change (the reference is kept)."""
+        xr = self.scaling.scale_x(lin.x_ref[1:]).ravel()
+        n_tr = NX * self.N
+        rt = self.row_blocks["trust"]
+        lo, hi = self.l[rt], self.u[rt]
+        hi[:n_tr] = xr + trust_region
+        lo[n_tr:] = xr - trust_region
+        self.l[rt], self.u[rt] = lo, hi
+        self.q[self.off_tr:] = penalty
+        t0 = time.perf_counter()
+        self.solver.update(q=self.q, l=self.l, u=self.u)
+        self.osqp_time_s += time.perf_counter() - t0
+
+    def warm_start_from(self, x: np.ndarray, u: np.ndarray) -> None:
+        """Primal warm start from a physical trajectory (dual zero): the first QP of a plan."""
+        z = np.zeros(self.nz)
+        z[: self.nX] = self.scaling.scale_x(x).ravel()
+        z[self.off_u: self.off_tr] = (u / self.scaling.u_scale).ravel()
+        t0 = time.perf_counter()
+        self.solver.warm_start(x=z, y=np.zeros(self.n_rows))
+        self.osqp_time_s += time.perf_counter() - t0
+
+    def solve(self) -> QPSolution:
+        t0 = time.perf_counter()
+        res = self.solver.solve(raise_error=False)
+        self.osqp_time_s += time.perf_counter() - t0
+        info = res.info
+        status = _map_status(info.status_val)
+        osqp_time, self.osqp_time_s = self.osqp_time_s, 0.0
+        z = res.x
+        if z is None or not np.all(np.isfinite(z)):
+            z = np.full(self.nz, np.nan)
+            if status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE):
+                status = QPStatus.ERROR
+        N, sc = self.N, self.scaling
+        x = sc.unscale_x(z[: self.nX].reshape(N + 1, NX))
+        u = z[self.off_u: self.off_tr].reshape(N, NU) * sc.u_scale
+        return QPSolution(status=status, x=x, u=u, trust_slack=z[self.off_tr: self.off_ob],
+                          obstacle_slack=z[self.off_ob:].reshape(N, self.n_obs), iterations=int(info.iter),
+                          osqp_time_s=osqp_time, objective=float(info.obj_val))

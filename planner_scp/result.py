@@ -1,0 +1,130 @@
+"""What a plan returns, and its solution file (JSON)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner_scp.trajectory import Trajectory
+
+
+class PlanStatus(str, Enum):
+    """Outcome of a plan; the string value is what the solution file and the node report."""
+
+    SOLVED = "solved"
+    FAILED = "failed"  # GuSTO's penalty weight passed omega_max, or the result failed the feasibility check
+    INFEASIBLE = "infeasible"  # a convex subproblem was infeasible (e.g. horizon too short for the limits)
+    MAX_ITERATIONS = "max_iterations"  # SCP iteration cap or time budget reached before convergence
+    INVALID_INPUT = "invalid_input"
+    CANCELLED = "cancelled"
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One GuSTO iteration, as passed to the ``callback`` of :func:`planner_scp.gusto.plan`."""
+
+    iteration: int
+    accepted: bool
+    reason: str  # "accepted", "trust_region", "accuracy", "qp_failed"
+    rho: float  # model-accuracy ratio (nan when not computed)
+    trust_region: float  # Delta used for this QP
+    penalty: float  # omega used for this QP
+    step: float  # max_k |x_k - x_ref_k|_inf in scaled units
+    constraint_violation: float  # g-bar of the candidate: largest keep-out violation, m
+    cost: float
+    qp_iterations: int
+    qp_status: str
+    qp_time_s: float
+
+
+@dataclass
+class PlanResult:
+    status: PlanStatus
+    message: str
+    trajectory: Trajectory | None = None
+    cost: float = math.nan
+    scp_iterations: int = 0
+    qp_iterations: int = 0
+    solve_time_s: float = 0.0
+    qp_time_s: float = 0.0  # wall time inside OSQP calls
+    initial_guess: str = ""
+    initial_trajectory: Trajectory | None = None
+    limits: dict[str, float] = field(default_factory=dict)
+    robot_radius: float = math.nan
+    clearance: float = math.nan
+    goal_tolerance: dict[str, float] = field(default_factory=dict)
+    violations: dict[str, float] = field(default_factory=dict)
+    history: list[IterationRecord] = field(default_factory=list)
+    problem_name: str = ""
+    environment: str = ""
+
+    @property
+    def solved(self) -> bool:
+        return self.status is PlanStatus.SOLVED
+
+    @property
+    def overhead_time_s(self) -> float:
+        """Wall time spent in our own Python (linearisation, bookkeeping, checks)."""
+        return max(0.0, self.solve_time_s - self.qp_time_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        traj = self.trajectory
+        init = self.initial_trajectory
+        return _finite({
+            "status": self.status.value,
+            "message": self.message,
+            "problem": self.problem_name,
+            "environment": self.environment,
+            "t": traj.t.tolist() if traj is not None else [],
+            "x": traj.x.tolist() if traj is not None else [],
+            "u": traj.u.tolist() if traj is not None else [],
+            "cost": self.cost,
+            "scp_iterations": self.scp_iterations,
+            "qp_iterations": self.qp_iterations,
+            "solve_time_s": self.solve_time_s,
+            "solve_time_split_s": {"qp_solver": self.qp_time_s, "python": self.overhead_time_s},
+            "initial_guess": self.initial_guess,
+            "initial_guess_x": init.x.tolist() if init is not None else [],
+            "limits": self.limits,
+            "robot_radius": self.robot_radius,
+            "clearance": self.clearance,
+            "goal_tolerance": self.goal_tolerance,
+            "violations": self.violations,
+            "history": [asdict(h) for h in self.history],
+        })
+
+    def save(self, path: str | Path) -> None:
+        """Write the solution file atomically (a crash never leaves half a file)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            json.dump(self.to_dict(), fh, indent=1)
+        os.replace(tmp, path)
+
+
+def _finite(obj: Any) -> Any:
+    """JSON has no NaN/inf: write them as null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def load_solution(path: str | Path) -> dict[str, Any]:
+    """Read a solution file; the trajectory comes back as numpy arrays under ``t``, ``x``, ``u``."""
+    data = json.loads(Path(path).read_text())
+    for key in ("t", "x", "u"):
+        data[key] = np.asarray(data.get(key, []), dtype=float)
+    return data

@@ -1,0 +1,59 @@
+"""ament_python package that also installs with pip (ROS 2 from the ros-* wheels)."""
+
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+PACKAGE = "planner_scp"
+HERE = Path(__file__).parent
+
+
+def config_files():
+    """config/** -> share/planner_scp/config/** (found at run time by planner_scp.resources)."""
+    out = {}
+    for path in sorted((HERE / "config").rglob("*")):
+        if path.is_file():
+            dest = str(Path("share", PACKAGE, path.parent.relative_to(HERE)))
+            out.setdefault(dest, []).append(str(path.relative_to(HERE)))
+    return list(out.items())
+
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Learning-accelerated GuSTO trajectory planner for Astrobee, with ROS 2 nodes",
+    license="Apache-2.0",
+    python_requires=">=3.10",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={PACKAGE: ["models/*.pt", "models/*.json"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        *config_files(),
+    ],
+    install_requires=[
+        "numpy",
+        "scipy",
+        "osqp>=1.0",
+        "torch==2.13.0",
+        "mcap",
+        "rosbags",
+        "pyyaml",
+    ],
+    extras_require={
+        "ros": [
+            "ros-rclpy", "ros-rmw-fastrtps-cpp", "ros-std-msgs", "ros-std-srvs", "ros-geometry-msgs",
+            "ros-nav-msgs", "ros-trajectory-msgs", "ros-visualization-msgs", "ros-diagnostic-msgs",
+        ],
+        "peer": ["casadi>=3.6"],
+        "dataset": ["tqdm", "joblib", "dask[distributed]"],
+        "analysis": ["matplotlib"],
+        "test": ["pytest", "hypothesis", "ruff"],
+    },
+    zip_safe=True,
+    entry_points={
+        "console_scripts": [
+            "planner-scp = planner_scp.cli:main",
+        ],
+    },
+)
