@@ -9,17 +9,25 @@ Each iteration solves the convexified problem about the reference, then:
   ``omega <- omega_0`` if the true keep-out violation ``g_bar <= eps``, else ``gamma_fail omega``;
 * ``omega > omega_max`` -> failure.
 
-Converged when an accepted step is below ``convergence_tolerance`` and ``g_bar <= eps``.
+Converged when an accepted candidate, solved to OSQP's tolerance, has ``g_bar <= eps`` and either its step is below
+``convergence_tolerance`` or (flat optimum, e.g. nearly free moments) its cost changed by less
+than ``cost_tolerance`` relative to the previous accepted iterate while its summed true-dynamics
+defect ``sum_k |psi(x_k,u_k) - x_{k+1}|`` (a bound on what an open-loop rollout drifts) is below
+``dynamics_tolerance``.
 
 Model-accuracy ratio (GuSTO, Bonalli et al. 2019, eq. 5, on the discrete model)::
 
-    rho = (sum_k |psi(x_k,u_k) - psi_lin(x_k,u_k)| + omega |P(x) - P_lin(x)|)
+    rho = (sum_k |psi(x_k,u_k) - psi_lin(x_k,u_k)| + omega max(P(x) - P_lin(x), 0))
           / (sum_k |Ad_k dx_k + Bd_k du_k| + J(u) + omega P_lin(x))
 
 where ``psi_lin = psi(xr_k,ur_k) + Ad_k dx_k + Bd_k du_k`` with ``dx = x - xr``, ``du = u - ur``
 
 with ``P`` the keep-out penalty sum ``sum max(d_safe - sd, 0)`` (true and linearised), all in
-scaled units. The true map and its Jacobians are evaluated once per candidate and reused as
+scaled units. The keep-out term counts only where the truth is *worse* than the model: the
+linearisation of :mod:`planner_scp.collision` under-estimates the signed distance everywhere,
+so a candidate that turns out clearer of an obstacle than predicted is not an inaccurate
+model (rejecting it would shrink the trust region for nothing); for box keep-outs the term is
+zero and ``rho`` is the dynamics model error, the quantity the flight code measured. The true map and its Jacobians are evaluated once per candidate and reused as
 the next linearisation when the candidate is accepted.
 """
 
@@ -32,7 +40,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from planner_scp.dynamics import NX, R, discretize
+from planner_scp.collision import linearize_keepouts
+from planner_scp.dynamics import R, discretize
 from planner_scp.feasibility import check
 from planner_scp.guesses import resolve_guess
 from planner_scp.problem import PlanProblem, ProblemError
@@ -57,13 +66,15 @@ class GustoConfig:
     beta_succ: float = 2.0
     beta_fail: float = 0.1
     gamma_fail: float = 5.0
-    constraint_tolerance: float = 1e-3  # eps on g_bar, metres of keep-out violation
+    constraint_tolerance: float = 5e-3  # eps on g_bar, metres of keep-out violation (clearance is 5 cm)
     convergence_tolerance: float = 1e-3  # accepted step (scaled max-norm) that counts as converged
+    cost_tolerance: float = 1e-4  # ...or relative cost change between accepted iterates, with the
+    dynamics_tolerance: float = 1e-3  # summed true-dynamics defect (scaled) below this
     trust_region_tolerance: float = 0.01  # relative slack of the trust-region test for inexact QP solutions
     osqp_max_iter: int = 4000  # per QP
-    osqp_eps_abs: float = 1e-5
-    osqp_eps_rel: float = 1e-5
-    osqp_polish: bool = False
+    osqp_eps_abs: float = 1e-4
+    osqp_eps_rel: float = 1e-4
+    osqp_polish: bool = True  # polishing recovers a high-accuracy solution from a 1e-4 ADMM solve
     osqp_rho: float = 0.1
     osqp_adaptive_rho: bool = True
     scale_variables: bool = True  # solve the QP in scaled, start-relative coordinates
@@ -77,7 +88,8 @@ class GustoConfig:
             "rho_0": 0 < self.rho_0 < self.rho_1, "rho_1": self.rho_0 < self.rho_1 < 1,
             "beta_succ": self.beta_succ > 1, "beta_fail": 0 < self.beta_fail < 1, "gamma_fail": self.gamma_fail > 1,
             "constraint_tolerance": self.constraint_tolerance > 0,
-            "trust_region_tolerance": 0 <= self.trust_region_tolerance < 1, "convergence_tolerance": self.convergence_tolerance > 0,
+            "trust_region_tolerance": 0 <= self.trust_region_tolerance < 1, "cost_tolerance": self.cost_tolerance >= 0,
+            "dynamics_tolerance": self.dynamics_tolerance > 0, "convergence_tolerance": self.convergence_tolerance > 0,
             "osqp_max_iter": self.osqp_max_iter >= 1, "osqp_eps_abs": self.osqp_eps_abs >= 0,
             "osqp_eps_rel": self.osqp_eps_rel >= 0, "osqp_rho": self.osqp_rho > 0, "time_limit_s": self.time_limit_s >= 0,
         }
@@ -126,12 +138,7 @@ class GustoConfig:
 def _linearize(problem: PlanProblem, x: np.ndarray, u: np.ndarray,
                discrete: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> Linearization:
     psi, Ad, Bd = discrete if discrete is not None else discretize(x[:-1], u, problem.dt, problem.robot)
-    r = x[1:, R]
-    n_obs = len(problem.obstacles)
-    sd = np.zeros((r.shape[0], n_obs))
-    grad = np.zeros((r.shape[0], n_obs, 3))
-    for j, box in enumerate(problem.obstacles):
-        sd[:, j], grad[:, j] = box.signed_distance(r)
+    sd, grad = linearize_keepouts(problem, x[1:, R])
     return Linearization(x_ref=x, u_ref=u, psi=psi, Ad=Ad, Bd=Bd, sd=sd, sd_grad=grad)
 
 
@@ -193,6 +200,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     converged = False
     status, message = PlanStatus.MAX_ITERATIONS, f"no convergence within {cfg.max_iterations} SCP iterations"
     g_ref, _ = _keepout_violation(problem, x_ref[:, R])
+    cost_ref = math.nan
     for it in range(1, cfg.max_iterations + 1):
         if should_stop is not None and should_stop():
             status, message = PlanStatus.CANCELLED, "cancelled"
@@ -232,11 +240,15 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                     delta = min(cfg.beta_succ * delta, cfg.trust_region_init)
                 omega_used = omega
                 omega = cfg.penalty_init if g_bar <= cfg.constraint_tolerance else cfg.gamma_fail * omega
-                x_ref, u_ref, g_ref = x, u, g_bar
+                cost_change = abs(cost - cost_ref) if accepted_any else math.inf
+                x_ref, u_ref, g_ref, cost_ref = x, u, g_bar, cost
                 lin = _linearize(problem, x, u, discrete)
                 accepted_any = True
                 _record(callback, res, it, True, reason, rho, delta_used, omega_used, step, g_bar, cost, sol)
-                if step <= cfg.convergence_tolerance and g_bar <= cfg.constraint_tolerance:
+                defect = float(np.sum(np.linalg.norm((discrete[0] - x[1:]) / xs, axis=1)))
+                flat = cost_change <= cfg.cost_tolerance * max(cost, 1e-9) and defect <= cfg.dynamics_tolerance
+                accurate = sol.status is QPStatus.SOLVED
+                if accurate and g_bar <= cfg.constraint_tolerance and (step <= cfg.convergence_tolerance or flat):
                     converged = True
                     break
         else:
@@ -287,7 +299,7 @@ def _accuracy_ratio(problem: PlanProblem, lin: Linearization, x: np.ndarray, u: 
         sd_lin = lin.sd + np.einsum("koi,ki->ko", lin.sd_grad, x[1:, R] - lin.x_ref[1:, R])
         pen_lin = float(np.sum(np.maximum(problem.safe_distance - sd_lin, 0.0))) / length
         pen_true = float(np.sum(viol_true)) / length
-    num = defect + omega * abs(pen_true - pen_lin)
+    num = defect + omega * max(pen_true - pen_lin, 0.0)
     den = increment + cost / cost_scale + omega * pen_lin
     if den <= 1e-12:
         return 0.0 if num <= 1e-12 else math.inf
