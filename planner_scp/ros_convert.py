@@ -1,0 +1,272 @@
+"""Messages <-> ROS-free objects for the planner node and the choreographer_sim nodes.
+
+This is the only module besides the nodes that touches ROS message types; the core never sees
+them. Wire conventions (see README, "Topics"):
+
+* A plan request / motion goal is a ``nav_msgs/Path``: ``header.stamp`` names the goal,
+  ``header.frame_id`` is the reference frame, ``poses`` are the states to visit.
+* A segment is a ``trajectory_msgs/MultiDOFJointTrajectory`` with one joint ``body``; each point
+  carries ``transforms[0]`` = pose (world), ``velocities[0]`` = (linear velocity in world,
+  angular velocity in body), ``accelerations[0]`` = (linear acceleration in world, angular
+  acceleration in body), ``time_from_start`` from the segment start. That is ff_msgs/ControlState.
+* Status, feedback and results are ``diagnostic_msgs/DiagnosticStatus`` with key/value pairs.
+* Zones are ``visualization_msgs/MarkerArray`` CUBE markers, namespace ``keepin`` / ``keepout``,
+  axis-aligned (identity orientation), ``pose.position`` = centre, ``scale`` = size.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Pose, PoseStamped, Quaternion, Transform, Twist, Vector3
+from nav_msgs.msg import Path
+from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from planner_scp.node_logic import GoalId, PlanRequest, PoseIn, Zones, format_value
+from planner_scp.problem import Box, ProblemError
+from planner_scp.segment import Segment
+
+JOINT_NAME = "body"
+NS_KEEPIN = "keepin"
+NS_KEEPOUT = "keepout"
+
+
+# ----------------------------------------------------------------------------- time
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    ns = int(ns)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def seconds_to_duration(seconds: float) -> Duration:
+    ns = round(float(seconds) * 1e9)
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def duration_to_seconds(d: Duration) -> float:
+    return float(d.sec) + float(d.nanosec) * 1e-9
+
+
+def goal_id_of(stamp: Time) -> GoalId:
+    return GoalId(int(stamp.sec), int(stamp.nanosec))
+
+
+def goal_stamp(goal_id: GoalId) -> Time:
+    return Time(sec=goal_id.sec, nanosec=goal_id.nanosec)
+
+
+# ----------------------------------------------------------------------------- poses and paths
+
+
+def pose_msg(position: Sequence[float], orientation: Sequence[float]) -> Pose:
+    p = Pose()
+    p.position.x, p.position.y, p.position.z = (float(v) for v in position)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in orientation)
+    return p
+
+
+def pose_arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+    """(position (3,), orientation (4,) scalar-last) of a geometry_msgs/Pose."""
+    return (np.array([pose.position.x, pose.position.y, pose.position.z]),
+            np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w]))
+
+
+def path_to_request(msg: Path) -> PlanRequest:
+    """The plan request a Path carries (not validated: see node_logic.check_request)."""
+    poses = []
+    for ps in msg.poses:
+        p, q = pose_arrays(ps.pose)
+        poses.append(PoseIn(tuple(p.tolist()), tuple(q.tolist()), ps.header.frame_id))
+    return PlanRequest(goal_id=goal_id_of(msg.header.stamp), frame_id=msg.header.frame_id, poses=tuple(poses))
+
+
+def make_path(poses: Iterable[tuple[Sequence[float], Sequence[float]]], stamp: Time, frame_id: str = "world",
+              times_ns: Sequence[int] | None = None) -> Path:
+    """A Path of (position, orientation) pairs; pose stamps are ``times_ns`` or the path stamp."""
+    msg = Path()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    for i, (p, q) in enumerate(poses):
+        ps = PoseStamped()
+        ps.header.frame_id = frame_id
+        ps.header.stamp = ns_to_stamp(times_ns[i]) if times_ns is not None else stamp
+        ps.pose = pose_msg(p, q)
+        msg.poses.append(ps)
+    return msg
+
+
+def states_to_path(x: np.ndarray, t: np.ndarray, stamp: Time, frame_id: str = "world") -> Path:
+    """The poses of a state trajectory (N+1, 13), stamped ``stamp + t_k`` (the initial-guess topic)."""
+    t0 = stamp_to_ns(stamp)
+    return make_path(((row[0:3], row[6:10]) for row in x), stamp, frame_id,
+                     [t0 + round(float(tk) * 1e9) for tk in t])
+
+
+def segment_to_path(segment: Segment, stamp: Time, frame_id: str = "world", start_ns: int | None = None) -> Path:
+    """The poses of a segment, stamped ``start + t_k`` (mob/choreographer/segment)."""
+    t0 = stamp_to_ns(stamp) if start_ns is None else int(start_ns)
+    return make_path(zip(segment.position, segment.orientation, strict=True), stamp, frame_id,
+                     [t0 + round(float(tk) * 1e9) for tk in segment.t])
+
+
+# ----------------------------------------------------------------------------- segments
+
+
+def _vec(v: Sequence[float]) -> Vector3:
+    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def segment_to_msg(segment: Segment, stamp: Time, frame_id: str = "world") -> MultiDOFJointTrajectory:
+    """The segment as a MultiDOFJointTrajectory (one joint ``body``)."""
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.joint_names = [JOINT_NAME]
+    for k in range(len(segment)):
+        pt = MultiDOFJointTrajectoryPoint()
+        q = segment.orientation[k]
+        pt.transforms = [Transform(translation=_vec(segment.position[k]),
+                                   rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))]
+        pt.velocities = [Twist(linear=_vec(segment.velocity[k]), angular=_vec(segment.omega[k]))]
+        pt.accelerations = [Twist(linear=_vec(segment.accel[k]), angular=_vec(segment.alpha[k]))]
+        pt.time_from_start = seconds_to_duration(float(segment.t[k]))
+        msg.points.append(pt)
+    return msg
+
+
+def msg_to_segment(msg: MultiDOFJointTrajectory) -> Segment:
+    """The segment a MultiDOFJointTrajectory carries; raises ValueError when it is not one joint per point."""
+    k = len(msg.points)
+    t = np.zeros(k)
+    arrays = {name: np.zeros((k, 4 if name == "orientation" else 3)) for name in
+              ("position", "orientation", "velocity", "omega", "accel", "alpha")}
+    for i, pt in enumerate(msg.points):
+        if len(pt.transforms) != 1:
+            raise ValueError(f"point {i} has {len(pt.transforms)} transforms, expected 1 (joint '{JOINT_NAME}')")
+        tr = pt.transforms[0]
+        t[i] = duration_to_seconds(pt.time_from_start)
+        arrays["position"][i] = (tr.translation.x, tr.translation.y, tr.translation.z)
+        arrays["orientation"][i] = (tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w)
+        if pt.velocities:
+            v = pt.velocities[0]
+            arrays["velocity"][i] = (v.linear.x, v.linear.y, v.linear.z)
+            arrays["omega"][i] = (v.angular.x, v.angular.y, v.angular.z)
+        if pt.accelerations:
+            a = pt.accelerations[0]
+            arrays["accel"][i] = (a.linear.x, a.linear.y, a.linear.z)
+            arrays["alpha"][i] = (a.angular.x, a.angular.y, a.angular.z)
+    return Segment(t=t, **arrays)
+
+
+# ----------------------------------------------------------------------------- diagnostics
+
+
+def make_status(name: str, level: int, message: str, values: Mapping[str, Any] | Iterable[tuple[str, Any]],
+                hardware_id: str = "") -> DiagnosticStatus:
+    msg = DiagnosticStatus()
+    msg.level = bytes([int(level)])
+    msg.name = name
+    msg.message = message
+    msg.hardware_id = hardware_id
+    items = values.items() if isinstance(values, Mapping) else values
+    msg.values = [KeyValue(key=str(k), value=format_value(v)) for k, v in items]
+    return msg
+
+
+def status_values(msg: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in msg.values}
+
+
+def status_level(msg: DiagnosticStatus) -> int:
+    level = msg.level
+    return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+
+
+def header(stamp: Time, frame_id: str = "") -> Header:
+    return Header(stamp=stamp, frame_id=frame_id)
+
+
+# ----------------------------------------------------------------------------- zones
+
+
+def zones_to_markers(keep_in: Sequence[Box], keep_out: Sequence[Box], stamp: Time,
+                     frame_id: str = "world") -> MarkerArray:
+    """Zones as CUBE markers; the first marker is a DELETEALL so a new array replaces the old one."""
+    arr = MarkerArray()
+    clear = Marker()
+    clear.header.stamp = stamp
+    clear.header.frame_id = frame_id
+    clear.action = Marker.DELETEALL
+    arr.markers.append(clear)
+    for ns, boxes, rgba in ((NS_KEEPIN, keep_in, (0.0, 1.0, 0.0, 0.1)), (NS_KEEPOUT, keep_out, (1.0, 0.0, 0.0, 0.5))):
+        for i, box in enumerate(boxes):
+            m = Marker()
+            m.header.stamp = stamp
+            m.header.frame_id = frame_id
+            m.ns = ns
+            m.id = i
+            m.type = Marker.CUBE
+            m.action = Marker.ADD
+            m.pose = pose_msg(box.center, (0.0, 0.0, 0.0, 1.0))
+            m.scale = _vec(box.size)
+            m.color.r, m.color.g, m.color.b, m.color.a = rgba
+            arr.markers.append(m)
+    return arr
+
+
+class ZoneTable:
+    """Applies MarkerArray updates (ADD / DELETE / DELETEALL) and yields the current :class:`Zones`."""
+
+    def __init__(self, frame_id: str = "world") -> None:
+        self.frame_id = frame_id
+        self._boxes: dict[tuple[str, int], Box] = {}
+        self.received = False
+        self.warnings: list[str] = []
+
+    def apply(self, arr: MarkerArray) -> Zones:
+        self.received = True
+        self.warnings = []
+        for m in arr.markers:
+            if m.action == Marker.DELETEALL:
+                self._boxes.clear()
+                continue
+            key = (m.ns, int(m.id))
+            if m.action == Marker.DELETE:
+                self._boxes.pop(key, None)
+                continue
+            if m.ns not in (NS_KEEPIN, NS_KEEPOUT):
+                continue
+            if m.type != Marker.CUBE:
+                self.warnings.append(f"zone marker {m.ns}/{m.id} ignored: type {m.type} is not CUBE")
+                continue
+            if m.header.frame_id not in ("", self.frame_id):
+                self.warnings.append(f"zone marker {m.ns}/{m.id} ignored: frame '{m.header.frame_id}'")
+                continue
+            q = m.pose.orientation
+            if abs(abs(q.w) - 1.0) > 1e-6 and not (q.x == q.y == q.z == q.w == 0.0):
+                self.warnings.append(f"zone marker {m.ns}/{m.id} ignored: rotated boxes are not supported")
+                continue
+            c = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
+            s = np.array([m.scale.x, m.scale.y, m.scale.z])
+            try:
+                self._boxes[key] = Box.from_corners(c - s / 2, c + s / 2, f"{m.ns}[{m.id}]")
+            except ProblemError as exc:
+                self.warnings.append(f"zone marker {m.ns}/{m.id} ignored: {exc}")
+        return self.zones
+
+    @property
+    def zones(self) -> Zones:
+        keys = sorted(self._boxes)
+        return Zones(keep_in=tuple(self._boxes[k] for k in keys if k[0] == NS_KEEPIN),
+                     keep_out=tuple(self._boxes[k] for k in keys if k[0] == NS_KEEPOUT))

@@ -1,0 +1,78 @@
+"""Run ROS 2 nodes in a background thread of this process, on a private, loopback-only context.
+
+Used by choreographer_sim's one-process system, the tests and the benchmark::
+
+    with RosRuntime(domain_id=lease.domain_id) as rt:
+        node = rt.add(PlannerNode(context=rt.context))
+        ...
+
+Shutdown order matters with the pip ROS 2 wheels (a spinning executor thread that outlives
+``rclpy.shutdown`` aborts the interpreter): executor shutdown -> join the spin thread -> destroy
+the nodes (newest first) -> shut the context down. :meth:`close` does exactly that.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Sequence
+from typing import TypeVar
+
+from planner_scp.ros_env import configure_loopback
+
+N = TypeVar("N")
+
+
+class RosRuntime:
+    """A context plus a multi-threaded executor spinning in a daemon thread."""
+
+    def __init__(self, domain_id: int | None = None, args: Sequence[str] | None = None, threads: int = 4) -> None:
+        self.domain_id = configure_loopback(domain_id, export_domain=domain_id is None)
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id, args=list(args) if args else None)
+        self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
+        self.nodes: list = []
+        self._thread: threading.Thread | None = None
+        self._closed = False
+
+    def add(self, node: N) -> N:
+        """Spin ``node`` (created with ``context=self.context``) from now on; returns it."""
+        self.executor.add_node(node)
+        self.nodes.append(node)
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._spin, name="ros-executor", daemon=True)
+            self._thread.start()
+        return node
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Stop spinning, destroy the nodes, shut the context down (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        import rclpy
+
+        self.executor.shutdown(timeout_sec=timeout_s)
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        for node in reversed(self.nodes):
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001, S110 - keep tearing down the others
+                pass
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> RosRuntime:  # noqa: PYI034 - typing.Self needs Python 3.11
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
