@@ -1,0 +1,53 @@
+"""Shared fixtures: environments and a few hand-made problems (ROS-free)."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from planner_scp.problem import Box, PlanProblem, State, load_environment  # noqa: E402
+from planner_scp.quaternion import from_axis_angle  # noqa: E402
+
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+@pytest.fixture(scope="session")
+def iss():
+    return load_environment("iss")
+
+
+@pytest.fixture(scope="session")
+def granite():
+    return load_environment("granite")
+
+
+def make_problem(env, start, goal, q0=IDENTITY, q1=IDENTITY, obstacles=(), **kw) -> PlanProblem:
+    return PlanProblem.create(env, State(np.asarray(start, float), np.asarray(q0, float)),
+                              State(np.asarray(goal, float), np.asarray(q1, float)),
+                              [Box(np.asarray(lo, float), np.asarray(hi, float)) for lo, hi in obstacles], **kw)
+
+
+@pytest.fixture
+def iss_translation(iss):
+    return make_problem(iss, [10.9, -8.0, 4.8], [11.2, -6.8, 5.0], num_knots=30)
+
+
+@pytest.fixture
+def iss_rotation(iss):
+    return make_problem(iss, [10.9, -8.0, 4.8], [11.1, -7.6, 4.9], q1=from_axis_angle([0.3, 0.2, 1.0], 2.0),
+                        num_knots=30)
+
+
+@pytest.fixture
+def iss_obstacle(iss):
+    return make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85], q1=from_axis_angle([0, 0, 1], 1.0),
+                        obstacles=[([10.7, -7.2, 4.6], [11.1, -6.8, 5.1])], num_knots=30)

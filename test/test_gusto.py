@@ -1,0 +1,146 @@
+"""GuSTO: Algorithm 1's accept/reject logic and Delta/omega updates, and end-to-end solves."""
+
+import math
+
+import numpy as np
+import pytest
+
+from independent_check import assert_feasible
+from planner_scp.gusto import GustoConfig, plan
+from planner_scp.problem import ProblemError
+from planner_scp.qp import ConvexSubproblem
+from planner_scp.quaternion import from_axis_angle, yaw_quaternion
+from planner_scp.result import PlanStatus
+
+from conftest import make_problem
+
+
+def _run(problem, **cfg):
+    history = []
+    res = plan(problem, GustoConfig().with_overrides(cfg), callback=history.append)
+    return res, history
+
+
+def test_translation_is_accepted_with_zero_model_error(iss_translation):
+    res, hist = _run(iss_translation)
+    assert res.status is PlanStatus.SOLVED
+    assert all(h.accepted for h in hist)
+    assert hist[0].rho < 1e-8  # the translational dynamics are linear: the model is exact
+    assert hist[0].trust_region == 100.0 and hist[-1].trust_region == 100.0  # min(beta_succ Delta, Delta_0)
+
+
+def test_accuracy_rejection_shrinks_trust_region(iss_rotation):
+    # a tiny rho_1 rejects every rotational step on model accuracy: Delta <- beta_fail Delta, omega kept
+    res, hist = _run(iss_rotation, rho_0=1e-12, rho_1=1e-11, max_iterations=3, beta_fail=0.5)
+    assert [h.reason for h in hist] == ["accuracy"] * 3
+    assert [h.trust_region for h in hist] == [100.0, 50.0, 25.0]
+    assert len({h.penalty for h in hist}) == 1
+    assert res.status is PlanStatus.MAX_ITERATIONS and "no subproblem solution was accepted" in res.message
+
+
+def test_trust_region_rejection_raises_penalty_and_fails_past_omega_max(iss_rotation):
+    res, hist = _run(iss_rotation, trust_region_init=1e-4, penalty_init=1.0, gamma_fail=10.0, penalty_max=1e3)
+    assert hist[0].reason == "trust_region" and hist[0].step > 1e-4
+    penalties = [h.penalty for h in hist]
+    assert penalties == [1.0, 10.0, 100.0, 1000.0][: len(penalties)]
+    assert res.status is PlanStatus.FAILED and "omega_max" in res.message
+
+
+def test_penalty_grows_while_keepout_is_violated_then_resets(iss_obstacle):
+    _, hist = _run(iss_obstacle, penalty_init=1.0, max_iterations=8)
+    accepted = [h for h in hist if h.accepted]
+    for prev, nxt in zip(accepted, accepted[1:]):
+        if prev.constraint_violation > 5e-3:
+            assert nxt.penalty == pytest.approx(prev.penalty * 5.0)
+        else:
+            assert nxt.penalty == 1.0
+    assert any(h.constraint_violation > 5e-3 for h in accepted)  # the straight line starts in the box
+    assert any(h.penalty > 1.0 for h in accepted) and any(h.constraint_violation <= 5e-3 for h in accepted)
+
+
+def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle):
+    holder = {}
+    original = ConvexSubproblem.update
+
+    def spy(self, lin, delta, omega):
+        holder.setdefault("nnz", set()).add(self.vals.size)
+        holder["perm_id"] = id(self.perm)
+        return original(self, lin, delta, omega)
+
+    ConvexSubproblem.update = spy
+    try:
+        res = plan(iss_obstacle)
+    finally:
+        ConvexSubproblem.update = original
+    assert res.solved and len(holder["nnz"]) == 1
+
+
+@pytest.mark.parametrize("name", ["iss_translation", "iss_rotation", "iss_obstacle"])
+def test_iss_solutions_pass_independent_check(name, request):
+    problem = request.getfixturevalue(name)
+    res = plan(problem)
+    assert res.status is PlanStatus.SOLVED, res.message
+    assert res.qp_iterations > 0 and res.scp_iterations >= 1
+    assert 0 < res.qp_time_s <= res.solve_time_s
+    assert res.cost == pytest.approx(float(np.sum(res.trajectory.u ** 2) * problem.dt))
+    assert_feasible(problem, res.trajectory)
+
+
+def test_two_obstacles_are_both_avoided(iss):
+    pb = make_problem(iss, [10.9, -8.3, 4.85], [10.9, -5.6, 4.85],
+                      obstacles=[([10.7, -7.6, 4.6], [11.1, -7.3, 5.1]), ([10.6, -6.6, 4.5], [11.2, -6.3, 5.2])],
+                      num_knots=40)
+    res = plan(pb)
+    assert res.solved, res.message
+    assert_feasible(pb, res.trajectory)
+
+
+def test_granite_rotation_stays_planar(granite):
+    pb = make_problem(granite, [-0.4, 0.4, -0.675], [0.4, -0.3, -0.675], q1=yaw_quaternion(np.pi * 0.9), num_knots=30)
+    res = plan(pb)
+    assert res.solved, res.message
+    x = res.trajectory.x
+    assert np.allclose(x[:, 2], -0.675) and np.allclose(x[:, [5, 6, 7, 10, 11]], 0.0, atol=1e-9)
+    assert np.allclose(res.trajectory.u[:, [2, 3, 4]], 0.0, atol=1e-9)
+    assert_feasible(pb, res.trajectory)
+
+
+def test_granite_obstacle(granite):
+    pb = make_problem(granite, [0.64, -0.3, -0.675], [-0.2, 0.3, -0.675],
+                      obstacles=[([0.14, -0.21, -2.0], [0.24, 0.09, 0.0])], num_knots=30)
+    res = plan(pb)
+    assert res.solved, res.message
+    assert_feasible(pb, res.trajectory)
+
+
+def test_too_short_horizon_is_reported_infeasible(iss):
+    pb = make_problem(iss, [10.9, -8.0, 4.8], [11.2, -6.0, 5.0], horizon_s=5.0, num_knots=20)
+    res = plan(pb)
+    assert res.status is PlanStatus.INFEASIBLE
+    assert "horizon" in res.message
+
+
+def test_bad_guess_and_config_are_invalid_input_not_exceptions(iss_translation):
+    res = plan(iss_translation, initial_guess="telepathy")
+    assert res.status is PlanStatus.INVALID_INPUT and "initial_guess" in res.message
+    with pytest.raises(ProblemError, match="penalty_max"):
+        GustoConfig(penalty_max=0.5)
+
+
+def test_cancel_stops_between_iterations(iss_rotation):
+    calls = []
+    res = plan(iss_rotation, should_stop=lambda: len(calls) >= 1, callback=calls.append)
+    assert res.status is PlanStatus.CANCELLED and res.scp_iterations == 1
+
+
+def test_stored_solution_regression(iss):
+    """Cost and shape of a fixed problem, against values stored when the solver was validated
+    (and cross-checked with IPOPT in bench/), so a silent change of optimum is caught."""
+    pb = make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85], q1=from_axis_angle([0, 0, 1], math.pi / 2),
+                      obstacles=[([10.7, -7.2, 4.6], [11.1, -6.8, 5.1])], num_knots=50)
+    res = plan(pb)
+    assert res.solved
+    stored_cost = 0.138232
+    assert res.cost == pytest.approx(stored_cost, rel=2e-3)
+    mid = res.trajectory.x[25, :3]
+    assert np.linalg.norm(mid[[0, 2]] - np.array([10.9, 4.85])) > 0.3  # it went around the box
