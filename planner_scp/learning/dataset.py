@@ -44,12 +44,14 @@ import os
 import tempfile
 import time
 import zipfile
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from planner_scp.learning.parallel import map_unordered
 
 FORMAT = "planner_scp.dataset/1"
 MANIFEST = "manifest.json"
@@ -277,33 +279,6 @@ def _prepare(directory: Path, spec: DatasetSpec) -> dict[str, Any]:
     return manifest
 
 
-# ----------------------------------------------------------------------------- execution back-ends
-
-def _run_local(tasks: Sequence[ShardTask], spec: DatasetSpec, jobs: int) -> Iterator[tuple[ShardTask, dict]]:
-    if jobs == 1 or len(tasks) <= 1:
-        for task in tasks:
-            yield task, solve_shard(task, spec.seed, spec.num_knots, spec.solver)
-        return
-    from joblib import Parallel, delayed
-
-    def job(task: ShardTask) -> tuple[ShardTask, dict]:
-        return task, solve_shard(task, spec.seed, spec.num_knots, spec.solver)
-
-    parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
-    yield from parallel(delayed(job)(t) for t in tasks)
-
-
-def _run_dask(tasks: Sequence[ShardTask], spec: DatasetSpec, scheduler: str) -> Iterator[tuple[ShardTask, dict]]:
-    from dask.distributed import Client, as_completed
-
-    with Client(scheduler, timeout="30s") as client:
-        futures = {client.submit(solve_shard, t, spec.seed, spec.num_knots, spec.solver, pure=False,
-                                 key=f"shard-{t.filename}-{os.getpid()}"): t for t in tasks}
-        for fut in as_completed(futures):
-            yield futures[fut], fut.result()
-            fut.release()
-
-
 def generate(directory: str | Path, spec: DatasetSpec, jobs: int = -1, scheduler: str | None = None,
              progress: bool = True, on_shard: Callable[[ShardTask], None] | None = None) -> GenerateReport:
     """Generate (or resume) the dataset ``spec`` into ``directory``.
@@ -327,8 +302,7 @@ def generate(directory: str | Path, spec: DatasetSpec, jobs: int = -1, scheduler
                    dynamic_ncols=True, smoothing=0.05)
         if report.shards_skipped:
             bar.write(f"resuming: {report.shards_skipped} of {len(all_tasks)} shards already on disk")
-    runner: Iterable[tuple[ShardTask, dict]]
-    runner = _run_dask(todo, spec, scheduler) if scheduler else _run_local(todo, spec, jobs)
+    runner = map_unordered(solve_shard, todo, (spec.seed, spec.num_knots, spec.solver), jobs=jobs, scheduler=scheduler)
     try:
         for task, arrays in runner:
             write_shard(directory / task.filename, arrays)
@@ -344,9 +318,7 @@ def generate(directory: str | Path, spec: DatasetSpec, jobs: int = -1, scheduler
     finally:
         if bar is not None:
             bar.close()
-        close = getattr(runner, "close", None)
-        if close is not None:
-            close()
+        runner.close()
     report.elapsed_s = time.perf_counter() - t0
     return report
 

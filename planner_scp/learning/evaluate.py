@@ -1,0 +1,444 @@
+"""The paper's Table I, measured: paired cold vs warm (vs oracle) solves of a held-out seeded test set.
+
+For every test problem (``sampler.sample_problem(env, category, seed, index)`` with a seed the
+training set does not use) the same worker solves, in turn:
+
+* ``cold``   the straight-line guess (flight baseline);
+* ``warm``   the learned guess ``nn`` (the shipped model, or ``model=``);
+* ``oracle`` warm start from the problem's *own converged cold solution*: the best any warm
+  start can do with this solver (its first QP still starts from zero duals);
+* ``fit``    (optional) warm start from the cubic fit of that solution replayed like the network's
+  output: the best any cubic predictor can do; the gap warm -> fit is the learning error, the gap
+  fit -> oracle the cost of the cubic representation.
+
+Results are paired per instance. Per environment and category (and both environments pooled) the
+summary gives mean and median optimal cost, SCP iterations, QP (OSQP ADMM) iterations and run
+time per method; the reduction of the mean (``1 - mean(warm)/mean(cold)``) with a paired
+bootstrap 95 % CI; the per-instance reduction distribution (mean with a t interval, median,
+deciles); the share of instances where warm needs more QP iterations than cold (Wilson 95 % CI);
+the cost change over instances both solved; and the share of QP iterations spent in the first
+SCP iteration. Per-instance rows are written in shards as they finish, so a killed evaluation
+resumes; ``results.json``, ``instances.csv`` and ``table.md`` are rewritten at the end.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner_scp.learning.dataset import SLUGS
+from planner_scp.learning.parallel import map_unordered
+
+METHODS = ("cold", "warm", "oracle", "fit")
+METRICS = ("cost", "scp_iterations", "qp_iterations", "solve_time_s")
+#: the paper's flight Table I (cold -> warm), for the report
+PAPER_TABLE_I = {
+    "TransOnly": {"cost": (0.6311, 0.6326), "qp_iterations": (2096, 2357), "solve_time_s": (8.3, 8.9)},
+    "Trans+RotOnly": {"cost": (0.0025, 0.0024), "qp_iterations": (634, 254), "solve_time_s": (2.6, 1.1)},
+    "Obs_Seen": {"cost": (0.5700, 0.3902), "qp_iterations": (4182, 2106), "solve_time_s": (14.3, 7.0)},
+    "Obs_OOD": {"cost": (0.5844, 0.6529), "qp_iterations": (2855, 3065), "solve_time_s": (11.2, 12.7)},
+}
+#: issue 3's bar on the in-distribution categories
+BAR = {"Trans+RotOnly": 0.60, "Obs_Seen": 0.50}
+BAR_COST = 0.01
+BAR_TRANS_ONLY_WORSE = 0.05
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Which test set, at which N, with which model and solver settings."""
+
+    environments: tuple[str, ...] = ("iss", "granite")
+    categories: tuple[str, ...] = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
+    per_category: int = 100
+    seed: int = 1000  # the training set uses seed 1
+    num_knots: int = 40
+    model: str | None = None  # model prefix; None: the shipped default
+    solver: dict[str, Any] = field(default_factory=dict)  # GustoConfig overrides (same for all methods)
+    oracle: bool = True
+    fit_oracle: bool = True
+    shard_size: int = 5
+    bootstrap: int = 2000
+
+
+@dataclass(frozen=True)
+class EvalTask:
+    environment: str
+    category: str
+    start: int
+    stop: int
+
+    @property
+    def filename(self) -> str:
+        return f"{self.environment}-{SLUGS[self.category]}-{self.start:06d}-{self.stop:06d}.json"
+
+
+@dataclass
+class EvalReport:
+    directory: Path
+    summary: dict[str, Any]
+    markdown: str
+
+
+# ----------------------------------------------------------------------------- solving (workers)
+
+def _run(problem, config, guess) -> dict[str, Any]:
+    from planner_scp.gusto import plan
+
+    res = plan(problem, config, initial_guess=guess)
+    return {"status": res.status.value, "cost": float(res.cost) if math.isfinite(res.cost) else None,
+            "scp_iterations": res.scp_iterations, "qp_iterations": res.qp_iterations,
+            "first_qp_iterations": res.history[0].qp_iterations if res.history else 0,
+            "solve_time_s": res.solve_time_s, "qp_time_s": res.qp_time_s}, res
+
+
+def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
+    """Solve every problem of ``task`` with each method; one row per problem."""
+    from planner_scp.gusto import GustoConfig
+    from planner_scp.learning import polyfit
+    from planner_scp.learning.features import encode
+    from planner_scp.learning.sampler import sample_problem
+    from planner_scp.learning.targets import to_normalised
+    from planner_scp.learning.warm_start import load_cached, predict, trajectory_from_coefficients
+
+    solver = GustoConfig().with_overrides(config.solver, field_prefix="solver")
+    model = load_cached(config.model)
+
+    def nn(problem):
+        return predict(problem, model)
+
+    nn.__name__ = "nn"
+    rows = []
+    for index in range(task.start, task.stop):
+        problem = sample_problem(task.environment, task.category, config.seed, index, config.num_knots).problem
+        predict(problem, model)  # warm the caches so the timing below is one steady-state call
+        t0 = time.perf_counter()
+        predict(problem, model)
+        inference = time.perf_counter() - t0
+        row: dict[str, Any] = {"environment": task.environment, "category": task.category, "index": index,
+                               "horizon_s": problem.horizon_s, "guess_time_s": inference}
+        row["cold"], cold = _run(problem, solver, "cold")
+        row["warm"], _ = _run(problem, solver, nn)
+        if config.oracle and cold.trajectory is not None:
+            row["oracle"], _ = _run(problem, solver, cold.trajectory)
+        if config.fit_oracle and cold.trajectory is not None:
+            robot = problem.robot
+            _, sign = encode(problem)
+            xn, un = to_normalised(cold.trajectory.x, cold.trajectory.u, problem.start.position, sign,
+                                   problem.horizon_s, robot.mass, robot.inertia)
+            guess = trajectory_from_coefficients(problem, polyfit.fit(xn, un), sign)
+            row["fit"], _ = _run(problem, solver, guess)
+        rows.append(row)
+    return rows
+
+
+# ----------------------------------------------------------------------------- statistics
+
+def _bootstrap_ratio(c: np.ndarray, w: np.ndarray, reps: int, rng: np.random.Generator) -> tuple[float, float]:
+    """Paired bootstrap 95 % CI of ``1 - mean(w) / mean(c)``."""
+    if c.size < 2:
+        return math.nan, math.nan
+    idx = rng.integers(0, c.size, size=(reps, c.size))
+    stat = 1.0 - w[idx].mean(axis=1) / np.maximum(c[idx].mean(axis=1), 1e-300)
+    lo, hi = np.percentile(stat, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def _t_interval(a: np.ndarray) -> tuple[float, float, float]:
+    from scipy import stats
+
+    if a.size < 2:
+        return float(a.mean()) if a.size else math.nan, math.nan, math.nan
+    mean, sem = float(a.mean()), float(a.std(ddof=1) / math.sqrt(a.size))
+    h = float(stats.t.ppf(0.975, a.size - 1)) * sem
+    return mean, mean - h, mean + h
+
+
+def _wilson(k: int, n: int) -> tuple[float, float]:
+    if n == 0:
+        return math.nan, math.nan
+    z = 1.959963984540054
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+def _values(rows: list[dict], method: str, metric: str) -> np.ndarray:
+    return np.array([r[method][metric] if r.get(method) and r[method][metric] is not None else np.nan for r in rows],
+                    dtype=float)
+
+
+def _solved(rows: list[dict], method: str) -> np.ndarray:
+    return np.array([bool(r.get(method)) and r[method]["status"] == "solved" for r in rows])
+
+
+def compare(rows: list[dict], method: str, reps: int, seed: int = 0) -> dict[str, Any]:
+    """``method`` against ``cold`` on the same instances."""
+    rng = np.random.default_rng(seed)
+    have = np.array([bool(r.get(method)) for r in rows])
+    out: dict[str, Any] = {"instances": int(have.sum())}
+    sub = [r for r, h in zip(rows, have, strict=True) if h]
+    if not sub:
+        return out
+    for metric in ("qp_iterations", "scp_iterations", "solve_time_s"):
+        c, w = _values(sub, "cold", metric), _values(sub, method, metric)
+        per = 1.0 - w / np.maximum(c, 1e-300)
+        mean, lo, hi = _t_interval(per)
+        blo, bhi = _bootstrap_ratio(c, w, reps, rng)
+        worse = int(np.sum(w > c))
+        wl, wh = _wilson(worse, len(c))
+        out[metric] = {
+            "reduction_of_mean": float(1.0 - w.mean() / max(c.mean(), 1e-300)), "reduction_of_mean_ci95": [blo, bhi],
+            "per_instance_reduction": {"mean": mean, "mean_ci95": [lo, hi], "median": float(np.median(per)),
+                                       "p10": float(np.percentile(per, 10)), "p25": float(np.percentile(per, 25)),
+                                       "p75": float(np.percentile(per, 75)), "p90": float(np.percentile(per, 90)),
+                                       "min": float(per.min()), "max": float(per.max())},
+            "share_worse": worse / len(c), "share_worse_ci95": [wl, wh],
+        }
+    both = _solved(sub, "cold") & _solved(sub, method)
+    if both.any():
+        c, w = _values(sub, "cold", "cost")[both], _values(sub, method, "cost")[both]
+        idx = rng.integers(0, c.size, size=(reps, c.size))
+        boot = w[idx].mean(axis=1) / c[idx].mean(axis=1) - 1.0
+        rel = w / np.maximum(c, 1e-300) - 1.0
+        out["cost_change"] = {"pairs_both_solved": int(both.sum()), "change_of_mean": float(w.mean() / c.mean() - 1.0),
+                              "change_of_mean_ci95": [float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))],
+                              "per_instance_median": float(np.median(rel)), "per_instance_max_abs": float(np.abs(rel).max())}
+    return out
+
+
+def describe(rows: list[dict], reps: int) -> dict[str, Any]:
+    """Means, medians, solve counts and comparisons for one group of rows."""
+    out: dict[str, Any] = {"instances": len(rows), "methods": {}}
+    for method in METHODS:
+        have = [r for r in rows if r.get(method)]
+        if not have:
+            continue
+        solved = _solved(have, method)
+        m: dict[str, Any] = {"runs": len(have), "solved": int(solved.sum())}
+        for metric in METRICS:
+            v = _values(have, method, metric)
+            if metric == "cost":  # optimal cost: over the instances where cold and this method both solved
+                v = v[solved & _solved(have, "cold")]
+            m[metric] = {"mean": float(np.mean(v)) if v.size else math.nan,
+                         "median": float(np.median(v)) if v.size else math.nan}
+        first = _values(have, method, "first_qp_iterations")
+        total = _values(have, method, "qp_iterations")
+        m["first_scp_iteration_qp_share"] = float(np.sum(first) / max(np.sum(total), 1.0))
+        m["mean_first_qp_iterations"] = float(np.mean(first))
+        out["methods"][method] = m
+    out["vs_cold"] = {method: compare(rows, method, reps) for method in METHODS[1:] if any(r.get(method) for r in rows)}
+    guess = np.array([r["guess_time_s"] for r in rows])
+    out["guess_time_ms"] = {"mean": float(guess.mean() * 1e3), "p95": float(np.percentile(guess, 95) * 1e3),
+                            "max": float(guess.max() * 1e3)}
+    return out
+
+
+def summarise(rows: list[dict], config: EvalConfig) -> dict[str, Any]:
+    """Per environment x category, per category pooled over environments, and the bar verdicts."""
+    groups: dict[str, Any] = {}
+    envs = sorted({r["environment"] for r in rows})
+    cats = [c for c in config.categories if any(r["category"] == c for r in rows)]
+    for cat in cats:
+        for env in envs:
+            sel = [r for r in rows if r["environment"] == env and r["category"] == cat]
+            if sel:
+                groups[f"{env}/{cat}"] = describe(sel, config.bootstrap)
+        if len(envs) > 1:
+            groups[f"all/{cat}"] = describe([r for r in rows if r["category"] == cat], config.bootstrap)
+    return {"groups": groups, "bar": bar_verdicts(groups)}
+
+
+def bar_verdicts(groups: dict[str, Any]) -> dict[str, Any]:
+    """Issue 3's bar, checked on every group it applies to (pooled and per environment)."""
+    out: dict[str, Any] = {}
+    for key, g in groups.items():
+        cat = key.split("/", 1)[1]
+        warm = g.get("vs_cold", {}).get("warm")
+        if not warm or "qp_iterations" not in warm:
+            continue
+        red = warm["qp_iterations"]["reduction_of_mean"]
+        cost = warm.get("cost_change", {}).get("change_of_mean", math.nan)
+        if cat in BAR:
+            out[key] = {"qp_reduction": red, "required": BAR[cat], "cost_change": cost,
+                        "pass": bool(red >= BAR[cat] and abs(cost) <= BAR_COST)}
+        elif cat == "TransOnly":
+            out[key] = {"qp_reduction": red, "required": -BAR_TRANS_ONLY_WORSE, "cost_change": cost,
+                        "pass": bool(red >= -BAR_TRANS_ONLY_WORSE)}
+    return out
+
+
+# ----------------------------------------------------------------------------- report
+
+def _fmt(v: float, digits: int = 0) -> str:
+    if v is None or not math.isfinite(v):
+        return "-"
+    return f"{v:.{digits}f}" if digits else f"{v:.0f}"
+
+
+def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) -> str:
+    """Table I (ours) plus reductions, distributions and the bar, as Markdown."""
+    g = summary["groups"]
+    lines = [(f"### Table I at N = {config.num_knots} (seed {config.seed}, {config.per_category} problems per "
+             f"category and environment)"), "",
+             (f"Model `{meta.get('model', 'default')}` (weights sha256 {meta.get('weights_sha256', '?')[:12]}), "
+             f"solver settings {json.dumps(config.solver) if config.solver else 'default GustoConfig'}; "
+             "cost and iterations are means (medians in brackets); cost over instances both cold and the method "
+             "solved. Run time is wall time per plan on a shared 2-core machine (indicative)."), "",
+             "| group | method | solved | cost | SCP iterations | QP iterations | run time (s) | first-SCP QP share |",
+             "|---|---|---|---|---|---|---|---|"]
+    for key, d in g.items():
+        for method, m in d["methods"].items():
+            lines.append(f"| {key} | {method} | {m['solved']}/{m['runs']} | {m['cost']['mean']:.4g} "
+                         f"({m['cost']['median']:.4g}) | {m['scp_iterations']['mean']:.2f} "
+                         f"({_fmt(m['scp_iterations']['median'])}) | {_fmt(m['qp_iterations']['mean'])} "
+                         f"({_fmt(m['qp_iterations']['median'])}) | {m['solve_time_s']['mean']:.3f} "
+                         f"({m['solve_time_s']['median']:.3f}) | {m['first_scp_iteration_qp_share']:.0%} |")
+    lines += ["", ("**Reduction vs cold (QP iterations)**: reduction of the mean with paired-bootstrap 95 % CI; "
+              "per-instance reduction mean [95 % CI], median, 10th-90th percentile; share of instances where the "
+              "method needs more QP iterations than cold [Wilson 95 % CI]; change of mean cost [95 % CI]."), "",
+              "| group | method | reduction of mean | per-instance mean | median | p10..p90 | warm worse | cost change |",
+              "|---|---|---|---|---|---|---|---|"]
+    for key, d in g.items():
+        for method, c in d["vs_cold"].items():
+            q = c.get("qp_iterations")
+            if not q:
+                continue
+            p = q["per_instance_reduction"]
+            cc = c.get("cost_change", {})
+            cost = (f"{cc['change_of_mean']:+.2%} [{cc['change_of_mean_ci95'][0]:+.2%}, {cc['change_of_mean_ci95'][1]:+.2%}]"
+                    if cc else "-")
+            lines.append(f"| {key} | {method} | {q['reduction_of_mean']:.1%} [{q['reduction_of_mean_ci95'][0]:.1%}, "
+                         f"{q['reduction_of_mean_ci95'][1]:.1%}] | {p['mean']:.1%} [{p['mean_ci95'][0]:.1%}, "
+                         f"{p['mean_ci95'][1]:.1%}] | {p['median']:.1%} | {p['p10']:.0%}..{p['p90']:.0%} | "
+                         f"{q['share_worse']:.1%} [{q['share_worse_ci95'][0]:.1%}, {q['share_worse_ci95'][1]:.1%}] | "
+                         f"{cost} |")
+    if summary["bar"]:
+        lines += ["", ("**Bar (issue 3)**: QP-iteration reduction of the mean >= 60 % on Trans+RotOnly and >= 50 % on "
+                  "Obs_Seen with mean cost within 1 %; TransOnly no more than 5 % worse."), "",
+                  "| group | warm QP reduction | required | cost change | verdict |", "|---|---|---|---|---|"]
+        for key, b in summary["bar"].items():
+            lines.append(f"| {key} | {b['qp_reduction']:.1%} | >= "
+                         f"{b['required']:.0%} | {b['cost_change']:+.2%} | {'pass' if b['pass'] else 'FAIL'} |")
+    lines += ["", "Paper (flight, N = 800, Table I, cold -> warm): " + "; ".join(
+        f"{cat} QP {v['qp_iterations'][0]} -> {v['qp_iterations'][1]}, cost {v['cost'][0]} -> {v['cost'][1]}"
+        for cat, v in PAPER_TABLE_I.items()) + "."]
+    times = [d["guess_time_ms"] for d in g.values() if not d.get("pooled")]
+    if times:
+        lines.append(f"Warm-start construction (features + MLP + replay, one thread, inside the evaluation workers): "
+                     f"mean {np.mean([t['mean'] for t in times]):.2f} ms, max {max(t['max'] for t in times):.2f} ms.")
+    return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------- driver
+
+def _atomic_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def _model_meta(config: EvalConfig) -> dict[str, Any]:
+    from planner_scp.learning.warm_start import default_model_path
+
+    prefix = Path(config.model) if config.model else default_model_path()
+    prefix = prefix.with_suffix("") if prefix.suffix in (".pt", ".json") else prefix
+    pt = prefix.with_suffix(".pt")
+    return {"model": str(config.model or "default"), "weights_sha256": hashlib.sha256(pt.read_bytes()).hexdigest()}
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    cols = ["environment", "category", "index", "horizon_s", "guess_time_s"]
+    fields_ = ["status", "cost", "scp_iterations", "qp_iterations", "first_qp_iterations", "solve_time_s"]
+    header = cols + [f"{m}_{f}" for m in METHODS for f in fields_]
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            out = [r[c] for c in cols]
+            for m in METHODS:
+                run = r.get(m) or {}
+                out += [run.get(f, "") for f in fields_]
+            w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in out])
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def load_rows(directory: str | Path) -> list[dict]:
+    rows: list[dict] = []
+    for path in sorted((Path(directory) / "rows").glob("*.json")):
+        rows.extend(json.loads(path.read_text()))
+    return sorted(rows, key=lambda r: (r["environment"], r["category"], r["index"]))
+
+
+def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int = -1, scheduler: str | None = None,
+             progress: bool = True) -> EvalReport:
+    """Run (or resume) the evaluation into ``directory``; returns the summary and its Markdown table."""
+    config = config or EvalConfig()
+    directory = Path(directory)
+    (directory / "rows").mkdir(parents=True, exist_ok=True)
+    meta = _model_meta(config)
+    settings = {"config": asdict(config), **meta}
+    cfg_path = directory / "config.json"
+    if cfg_path.exists():
+        old = json.loads(cfg_path.read_text())
+        keep = ("seed", "num_knots", "solver", "model", "shard_size")
+        if any(old["config"].get(k) != settings["config"].get(k) for k in keep) or old["weights_sha256"] != meta["weights_sha256"]:
+            raise ValueError(f"{directory} holds an evaluation with other settings or another model; use a new directory")
+    _atomic_text(cfg_path, json.dumps(settings, indent=1, sort_keys=True))
+    tasks = [EvalTask(env, cat, s, min(s + config.shard_size, config.per_category))
+             for cat in config.categories for env in config.environments
+             for s in range(0, config.per_category, config.shard_size)]
+    todo = [t for t in tasks if not (directory / "rows" / t.filename).exists()]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(t.stop - t.start for t in todo), unit="problem", desc=f"evaluate N={config.num_knots}",
+                   dynamic_ncols=True, smoothing=0.05)
+    runner = map_unordered(evaluate_shard, todo, (config,), jobs=jobs, scheduler=scheduler)
+    try:
+        for task, rows in runner:
+            _atomic_text(directory / "rows" / task.filename, json.dumps(rows))
+            if bar is not None:
+                bar.update(task.stop - task.start)
+    finally:
+        runner.close()
+        if bar is not None:
+            bar.close()
+    wanted = {(t.environment, t.category) for t in tasks}
+    rows = [r for r in load_rows(directory) if (r["environment"], r["category"]) in wanted
+            and r["index"] < config.per_category]
+    summary = summarise(rows, config)
+    import planner_scp
+
+    results = {"settings": settings, "package_version": planner_scp.__version__, **summary}
+    _atomic_text(directory / "results.json", json.dumps(_finite(results), indent=1))
+    _write_csv(directory / "instances.csv", rows)
+    text = markdown(summary, config, meta)
+    _atomic_text(directory / "table.md", text)
+    return EvalReport(directory, summary, text)
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj

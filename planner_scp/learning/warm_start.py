@@ -1,0 +1,143 @@
+"""The learned initial guess ``nn``: predict cubic coefficients, replay them on the plan's own grid.
+
+Steps (paper Algorithm 2, online part), for any N and horizon T:
+
+1. encode the problem (:func:`planner_scp.learning.features.encode`) and run the MLP;
+2. evaluate the 19 cubics at the plan's knots (states) and interval midpoints (controls);
+3. undo the target units (:mod:`planner_scp.learning.targets`) with *this* problem's T, mass,
+   inertia and start position, so a longer horizon gives a slower replay of the same path;
+4. fix the endpoints: add the linear blend ``(1 - tau) e0 + tau e1`` of the endpoint errors so
+   the guess starts exactly at the start state and ends at the goal pose with zero velocity and
+   rate (the goal quaternion sign nearest the prediction), renormalise every quaternion;
+5. planar environments: zero the out-of-plane components; clip speeds, rates, forces and
+   moments to the limits (the QP's bounds), so the first QP's warm start is inside its box.
+
+The shipped model (``planner_scp/models/default.pt`` + ``.json``) is loaded on first use and
+cached; ``PLANNER_SCP_WARM_START_MODEL`` names another prefix. Inference runs on one torch
+thread (``torch.set_num_threads(1)`` on first use): batch-1 MLP calls are ~20x slower with a
+multi-thread pool in a process that also runs the solver and ROS executors.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from planner_scp.dynamics import NU, NX, Q, R, V, W
+from planner_scp.guesses import register_guess
+from planner_scp.learning import polyfit
+from planner_scp.learning.features import encode
+from planner_scp.learning.model import WarmStartModel
+from planner_scp.learning.targets import from_normalised
+from planner_scp.problem import PlanProblem
+from planner_scp.quaternion import normalize
+from planner_scp.resources import models_dir
+from planner_scp.trajectory import Trajectory
+
+MODEL_ENV = "PLANNER_SCP_WARM_START_MODEL"
+_CACHE: dict[str, WarmStartModel] = {}
+_LOCK = threading.Lock()
+_threads_set = False
+
+
+def default_model_path() -> Path:
+    """Prefix of the model ``nn`` uses: ``$PLANNER_SCP_WARM_START_MODEL`` or the shipped default."""
+    return Path(os.environ.get(MODEL_ENV) or models_dir() / "default")
+
+
+def _single_thread() -> None:
+    global _threads_set
+    if not _threads_set:
+        import torch
+
+        torch.set_num_threads(1)
+        _threads_set = True
+
+
+def load_cached(path: str | Path | None = None) -> WarmStartModel:
+    """The model at ``path`` (default: :func:`default_model_path`), loaded once per process."""
+    key = str(Path(path) if path is not None else default_model_path())
+    model = _CACHE.get(key)
+    if model is None:
+        with _LOCK:
+            model = _CACHE.get(key)
+            if model is None:
+                _single_thread()
+                model = WarmStartModel.load(key)
+                _CACHE[key] = model
+    return model
+
+
+def fix_endpoints(x: np.ndarray, x_start: np.ndarray, x_goal: np.ndarray) -> np.ndarray:
+    """Blend the endpoint errors away linearly in tau and renormalise quaternions (vectorised).
+
+    ``x`` (..., N+1, 13); ``x_start``/``x_goal`` (..., 13). The goal quaternion takes the sign
+    nearest the prediction's last knot (q and -q are one attitude; the QP's terminal constraint
+    accepts both), and the prediction follows the sign of the start quaternion.
+    """
+    x = np.array(x, dtype=float)
+    x0, x1 = np.array(x_start, dtype=float), np.array(x_goal, dtype=float)
+    flip0 = np.sum(x[..., 0, Q] * x0[..., Q], axis=-1) < 0
+    x[..., Q] *= np.where(flip0, -1.0, 1.0)[..., None, None]
+    flip1 = np.sum(x[..., -1, Q] * x1[..., Q], axis=-1) < 0
+    x1[..., Q] *= np.where(flip1, -1.0, 1.0)[..., None]
+    tau = np.linspace(0.0, 1.0, x.shape[-2])[:, None]
+    x = x + (1.0 - tau) * (x0 - x[..., 0, :])[..., None, :] + tau * (x1 - x[..., -1, :])[..., None, :]
+    x[..., Q] = normalize(x[..., Q])
+    return x
+
+
+def trajectory_from_coefficients(problem: PlanProblem, coeffs: np.ndarray, start_sign: float) -> Trajectory:
+    """Steps 2-5 of the module docstring: coefficients (76,) in target units -> a guess on the plan's grid."""
+    n = problem.num_knots
+    xn, un = polyfit.evaluate(coeffs, n)
+    robot = problem.robot
+    x, u = from_normalised(xn, un, problem.start.position, start_sign, problem.horizon_s, robot.mass, robot.inertia)
+    x0 = problem.start.as_vector()
+    x1 = np.zeros(NX)
+    x1[R] = problem.goal.position
+    x1[Q] = problem.goal.orientation
+    x = fix_endpoints(x, x0, x1)
+    lim = problem.limits
+    if problem.environment.planar:
+        x[1:, 2] = problem.environment.plane_z
+        x[1:, [5, 6, 7, 10, 11]] = 0.0
+        x[1:, Q] = normalize(x[1:, Q])
+        u[:, [2, 3, 4]] = 0.0
+    for block, limit, target in ((V, lim.v_max, x[1:]), (W, lim.w_max, x[1:])):
+        norm = np.linalg.norm(target[:, block], axis=1, keepdims=True)
+        target[:, block] *= np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+    for block, limit in ((slice(0, 3), lim.f_max), (slice(3, 6), lim.m_max)):
+        norm = np.linalg.norm(u[:, block], axis=1, keepdims=True)
+        u[:, block] *= np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+    x[0] = x0
+    return Trajectory(t=problem.times, x=x, u=u.reshape(n, NU))
+
+
+def predict(problem: PlanProblem, model: WarmStartModel | None = None) -> Trajectory:
+    """The network's guess for ``problem`` (the shipped model unless ``model`` is given)."""
+    model = model or load_cached()
+    features, sign = encode(problem)
+    coeffs = model.predict(features)
+    return trajectory_from_coefficients(problem, coeffs, sign)
+
+
+def nn_guess(problem: PlanProblem) -> Trajectory:
+    """Initial-guess provider ``nn`` (registered with :func:`planner_scp.guesses.register_guess`)."""
+    return predict(problem)
+
+
+def provider_for(path: str | Path) -> Callable[[PlanProblem], Trajectory]:
+    """A provider that uses the model at ``path`` (e.g. for evaluating a candidate model)."""
+    def nn_custom(problem: PlanProblem) -> Trajectory:
+        return predict(problem, load_cached(path))
+
+    nn_custom.__name__ = "nn"
+    return nn_custom
+
+
+register_guess("nn", nn_guess)

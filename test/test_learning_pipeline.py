@@ -1,0 +1,131 @@
+"""Learning pipeline on tiny datasets: shards and resume, Dask on loopback, training, model files, evaluation."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from planner_scp.learning import dataset as ds
+
+TINY = ds.DatasetSpec(plan=(("iss", "Trans+RotOnly", 24), ("granite", "Obs_Seen", 6)), seed=5, num_knots=8,
+                      shard_size=4)
+
+
+class Interrupt(Exception):
+    pass
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "tiny"
+    ds.generate(path, TINY, jobs=1, progress=False)
+    return path
+
+
+def test_shards_resume_after_interrupted_run(tmp_path, tiny_dataset):
+    path = tmp_path / "ds"
+    seen = []
+
+    def kill_after_two(task):
+        seen.append(task)
+        if len(seen) == 2:
+            raise Interrupt  # the driver dies with shards still to do
+
+    with pytest.raises(Interrupt):
+        ds.generate(path, TINY, jobs=1, progress=False, on_shard=kill_after_two)
+    assert len(list(path.glob("*.npz"))) == 2
+    (path / ".iss-transrot-000008-000012.abc.tmp").write_bytes(b"half a shard")  # a write cut short by the kill
+    report = ds.generate(path, TINY, jobs=1, progress=False)
+    assert report.shards_skipped == 2 and report.shards_written == len(TINY.shards()) - 2
+    assert not list(path.glob(".*.tmp"))
+    data = ds.load(path, solved_only=False)
+    keys = list(zip(data["environment"], data["category"], data["index"], strict=True))
+    assert len(keys) == len(set(keys)) == 30  # every problem exactly once
+    ref = ds.load(tiny_dataset, solved_only=False)
+    order = np.lexsort((data["index"], data["category"], data["environment"]))
+    ref_order = np.lexsort((ref["index"], ref["category"], ref["environment"]))
+    assert np.allclose(data["features"][order], ref["features"][ref_order])
+    manifest = json.loads((path / "manifest.json").read_text())
+    assert manifest["num_knots"] == 8 and manifest["solver"]["config"]["max_iterations"] > 0
+    assert manifest["package_version"]
+    with pytest.raises(ValueError, match="other settings"):
+        ds.generate(path, ds.DatasetSpec(plan=TINY.plan, seed=6, num_knots=8, shard_size=4), jobs=1, progress=False)
+
+
+def test_failed_solves_recorded_but_not_for_training(tmp_path):
+    spec = ds.DatasetSpec(plan=(("iss", "Trans+RotOnly", 3),), seed=5, num_knots=8, shard_size=3,
+                          solver={"max_iterations": 1})
+    ds.generate(tmp_path, spec, jobs=1, progress=False)
+    everything = ds.load(tmp_path, solved_only=False)
+    assert len(everything) == 3 and set(everything["status"]) == {"max_iterations"}
+    assert len(ds.load(tmp_path, solved_only=True)) == 0
+
+
+def test_dask_cluster_on_loopback(tmp_path, tiny_dataset):
+    distributed = pytest.importorskip("distributed")
+    spec = ds.DatasetSpec(plan=(("iss", "Trans+RotOnly", 8),), seed=5, num_knots=8, shard_size=4)
+    with distributed.LocalCluster(host="127.0.0.1", n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, protocol="tcp") as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        report = ds.generate(tmp_path, spec, scheduler=cluster.scheduler_address, progress=False)
+    assert report.shards_written == 2
+    got = ds.load(tmp_path, solved_only=False)
+    ref = ds.load(tiny_dataset, solved_only=False)
+    ref = ref.subset((ref["environment"] == "iss") & (ref["index"] < 8))
+    a, b = np.argsort(got["index"]), np.argsort(ref["index"])
+    assert np.array_equal(got["status"][a], ref["status"][b])
+    assert np.allclose(got["x"][a], ref["x"][b], atol=1e-5)
+
+
+def test_training_reduces_validation_loss_and_model_round_trips(tmp_path, tiny_dataset):
+    from planner_scp.learning.model import WarmStartModel
+    from planner_scp.learning.train import TrainConfig, train
+
+    result = train(tiny_dataset, tmp_path / "m", TrainConfig(epochs=40, patience=40, batch_size=8, val_fraction=0.2,
+                                                             test_fraction=0.0, threads=1))
+    val = [h["val_mse"] for h in result.history]
+    assert result.history[0]["epoch"] == -1  # the untrained network's loss comes first
+    assert min(val[1:]) < 0.5 * val[0]
+    loaded = WarmStartModel.load(tmp_path / "m")
+    feats = ds.load(tiny_dataset)["features"]
+    assert np.array_equal(loaded.predict(feats), result.model.predict(feats))
+    meta = json.loads((tmp_path / "m.json").read_text())
+    assert meta["dataset"]["manifest_sha256"] == ds.manifest_sha256(tiny_dataset)
+    assert len(meta["normalisation"]["output_mean"]) == 76 and meta["architecture"]["sizes"] == [20, 256, 512, 256, 76]
+    # the weights file must match its sidecar
+    raw = bytearray((tmp_path / "m.pt").read_bytes())
+    raw[-20] ^= 0xFF
+    (tmp_path / "m.pt").write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="does not match"):
+        WarmStartModel.load(tmp_path / "m")
+
+
+def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
+    from planner_scp.learning.evaluate import EvalConfig, evaluate
+    from planner_scp.learning.train import TrainConfig, train
+
+    train(tiny_dataset, tmp_path / "m", TrainConfig(epochs=3, patience=3, threads=1))
+    config = EvalConfig(environments=("iss",), categories=("TransOnly", "Obs_OOD"), per_category=2, num_knots=8,
+                        model=str(tmp_path / "m"), shard_size=2, bootstrap=200)
+    report = evaluate(tmp_path / "ev", config, jobs=1, progress=False)
+    results = json.loads((tmp_path / "ev" / "results.json").read_text())
+    group = results["groups"]["iss/TransOnly"]
+    assert set(group["methods"]) == {"cold", "warm", "oracle", "fit"}
+    assert "reduction_of_mean_ci95" in group["vs_cold"]["warm"]["qp_iterations"]
+    assert "iss/TransOnly" in results["bar"]
+    assert "| iss/Obs_OOD | warm |" in report.markdown
+    assert (tmp_path / "ev" / "instances.csv").read_text().count("\n") == 5
+    again = evaluate(tmp_path / "ev", config, jobs=1, progress=False)  # resumes: nothing left to solve
+    assert again.summary["groups"]["iss/TransOnly"]["instances"] == 2
+
+
+def test_cli_registers_subcommands():
+    from planner_scp.cli import build_parser
+
+    parser = build_parser()
+    for cmd in ("dataset", "train", "evaluate"):
+        args = parser.parse_args([cmd, "x", "-o", "y"] if cmd == "train" else
+                                 [cmd, "-o", "y"] if cmd == "evaluate" else [cmd, "x"])
+        assert callable(args.func)
