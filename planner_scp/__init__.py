@@ -27,7 +27,21 @@ _EXPORTS = {
     "PlanStatus": "planner_scp.result",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "Box",
+    "Environment",
+    "GustoConfig",
+    "Limits",
+    "PlanProblem",
+    "PlanResult",
+    "PlanStatus",
+    "ProblemError",
+    "RobotModel",
+    "State",
+    "load_environment",
+    "load_problem",
+    "plan",
+]
 
 
 def __getattr__(name: str):

@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
-from typing import Callable, Sequence
 
 from planner_scp.problem import ProblemError
 
@@ -84,8 +84,8 @@ def _registrars() -> list[Callable]:
         for ep in entry_points(group="planner_scp.cli"):
             if ep.module not in names:
                 found.append(ep.load())
-    except Exception:  # a broken third-party plugin must not break the core CLI
-        pass
+    except Exception as exc:  # noqa: BLE001 - a broken third-party plugin must not break the core CLI
+        print(f"planner-scp: ignoring broken subcommand plugin: {exc}", file=sys.stderr)
     return found
 
 

@@ -7,7 +7,7 @@ and zero controls (Astrobee's flight initialisation). Other providers (the learn
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -9,8 +9,9 @@ Each iteration solves the convexified problem about the reference, then:
   ``omega <- omega_0`` if the true keep-out violation ``g_bar <= eps``, else ``gamma_fail omega``;
 * ``omega > omega_max`` -> failure.
 
-Converged when an accepted candidate, solved to OSQP's tolerance, has ``g_bar <= eps`` and either its step is below
-``convergence_tolerance`` or (flat optimum, e.g. nearly free moments) its cost changed by less
+Converged when an accepted candidate with ``g_bar <= eps`` passes the independent feasibility
+check and either its step is below ``convergence_tolerance`` or (flat optimum, e.g. nearly free
+moments; this test needs a QP solved to OSQP's tolerance) its cost changed by less
 than ``cost_tolerance`` relative to the previous accepted iterate while its summed true-dynamics
 defect ``sum_k |psi(x_k,u_k) - x_{k+1}|`` (a bound on what an open-loop rollout drifts) is below
 ``dynamics_tolerance``.
@@ -35,8 +36,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -100,7 +102,7 @@ class GustoConfig:
                                    "omega_max > omega_0 >= 1, 0 < rho_0 < rho_1 < 1, 0 < beta_fail < 1 < beta_succ, "
                                    "gamma_fail > 1)")
 
-    def with_overrides(self, overrides: Mapping[str, Any], field_prefix: str = "") -> "GustoConfig":
+    def with_overrides(self, overrides: Mapping[str, Any], field_prefix: str = "") -> GustoConfig:
         """A copy with ``overrides`` applied; unknown names and wrong types raise ProblemError."""
         types = {f.name: f.type for f in fields(self)}
         values: dict[str, Any] = {}
@@ -201,6 +203,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     status, message = PlanStatus.MAX_ITERATIONS, f"no convergence within {cfg.max_iterations} SCP iterations"
     g_ref, _ = _keepout_violation(problem, x_ref[:, R])
     cost_ref = math.nan
+    report = last_report = None
     for it in range(1, cfg.max_iterations + 1):
         if should_stop is not None and should_stop():
             status, message = PlanStatus.CANCELLED, "cancelled"
@@ -248,9 +251,13 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                 defect = float(np.sum(np.linalg.norm((discrete[0] - x[1:]) / xs, axis=1)))
                 flat = cost_change <= cfg.cost_tolerance * max(cost, 1e-9) and defect <= cfg.dynamics_tolerance
                 accurate = sol.status is QPStatus.SOLVED
-                if accurate and g_bar <= cfg.constraint_tolerance and (step <= cfg.convergence_tolerance or flat):
-                    converged = True
-                    break
+                small = step <= cfg.convergence_tolerance
+                if g_bar <= cfg.constraint_tolerance and (small or (flat and accurate)):
+                    report = check(problem, Trajectory(t=problem.times, x=x, u=u)) if cfg.check_feasibility else None
+                    if report is None or report.feasible:
+                        converged = True
+                        break
+                    last_report = report
         else:
             reason, accepted = "trust_region", False
             delta_used = delta
@@ -275,11 +282,12 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
         status, message = PlanStatus.SOLVED, f"converged in {res.scp_iterations} SCP iterations"
     elif not accepted_any and status is PlanStatus.MAX_ITERATIONS:
         message += " (no subproblem solution was accepted; the trajectory is the initial guess)"
+    elif last_report is not None and status is PlanStatus.MAX_ITERATIONS:
+        message += f"; the converged iterate {last_report.summary()}"
     if cfg.check_feasibility:
-        report = check(problem, traj)
+        if report is None or not converged:
+            report = check(problem, traj)
         res.violations = report.violations
-        if status is PlanStatus.SOLVED and not report.feasible:
-            status, message = PlanStatus.FAILED, f"converged but the trajectory {report.summary()}"
     res.status, res.message = status, message
     res.qp_time_s = qp_time
     res.solve_time_s = time.perf_counter() - t_start

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -79,7 +80,7 @@ class Box:
     hi: np.ndarray
 
     @staticmethod
-    def from_corners(a: Sequence[float], b: Sequence[float], name: str = "box") -> "Box":
+    def from_corners(a: Sequence[float], b: Sequence[float], name: str = "box") -> Box:
         """Box from two opposite corners in any order (Astrobee zones may come flipped)."""
         pa, pb = _vector(a, 3, f"{name}.min"), _vector(b, 3, f"{name}.max")
         lo, hi = np.minimum(pa, pb), np.maximum(pa, pb)
@@ -97,7 +98,7 @@ class Box:
     def size(self) -> np.ndarray:
         return self.hi - self.lo
 
-    def inflated(self, margin: float) -> "Box":
+    def inflated(self, margin: float) -> Box:
         return Box(self.lo - margin, self.hi + margin)
 
     def contains(self, p: np.ndarray, margin: float = 0.0) -> np.ndarray:
@@ -157,7 +158,7 @@ class Limits:
 
     @staticmethod
     def from_flight_mode(robot: RobotModel, desired_vel: float, desired_accel: float,
-                         desired_omega: float, desired_alpha: float) -> "Limits":
+                         desired_omega: float, desired_alpha: float) -> Limits:
         """Astrobee's derivation: F_max = m * accel, M_max = min(J) * alpha."""
         return Limits(
             v_max=_positive(desired_vel, "limits.desired_vel"),
@@ -195,12 +196,12 @@ class State:
     angular_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @staticmethod
-    def parse(data: Mapping[str, Any], name: str) -> "State":
+    def parse(data: Mapping[str, Any], name: str) -> State:
         if not isinstance(data, Mapping):
             raise ProblemError(name, f"expected a mapping with position and orientation, got {data!r}")
         unknown = set(data) - {"position", "orientation", "velocity", "angular_velocity"}
         if unknown:
-            raise ProblemError(f"{name}.{sorted(unknown)[0]}", "unknown key")
+            raise ProblemError(f"{name}.{min(unknown)}", "unknown key")
         for key in ("position", "orientation"):
             if key not in data:
                 raise ProblemError(f"{name}.{key}", "missing")
@@ -266,7 +267,7 @@ class PlanProblem:
                goal_position_tolerance: float = 0.01, goal_attitude_tolerance: float = 0.01,
                clearance: float = 0.05, robot_radius: float | None = None, name: str = "",
                solver_overrides: Mapping[str, Any] | None = None,
-               horizon_margin: float = 1.5) -> "PlanProblem":
+               horizon_margin: float = 1.5) -> PlanProblem:
         """Validated constructor; fills the horizon and knot count by the documented rules."""
         limits = limits or environment.default_limits
         radius = environment.robot.radius if robot_radius is None else _positive(robot_radius, "robot_radius", True)
@@ -294,7 +295,7 @@ class PlanProblem:
             horizon_s = default_horizon(start, goal, limits, environment.robot, obstacles, radius + clearance, horizon_margin)
         horizon_s = _positive(horizon_s, "horizon_s")
         if num_knots is None:
-            num_knots = 100 if time_step_s is None else int(math.ceil(horizon_s / _positive(time_step_s, "time_step_s") - 1e-9))
+            num_knots = 100 if time_step_s is None else math.ceil(horizon_s / _positive(time_step_s, "time_step_s") - 1e-9)
         if isinstance(num_knots, bool) or not isinstance(num_knots, (int, np.integer)) or not MIN_KNOTS <= num_knots <= MAX_KNOTS:
             raise ProblemError("num_knots", f"must be an integer in [{MIN_KNOTS}, {MAX_KNOTS}], got {num_knots!r}")
         return PlanProblem(environment=environment, start=start, goal=goal, obstacles=tuple(obstacles),
@@ -303,7 +304,7 @@ class PlanProblem:
                            goal_attitude_tolerance=goal_attitude_tolerance, clearance=clearance,
                            robot_radius=radius, name=name, solver_overrides=dict(solver_overrides or {}))
 
-    def with_knots(self, num_knots: int) -> "PlanProblem":
+    def with_knots(self, num_knots: int) -> PlanProblem:
         return replace(self, num_knots=int(num_knots))
 
     def to_dict(self) -> dict:
@@ -438,7 +439,7 @@ def _read_mapping(path: Path, field_name: str) -> Mapping[str, Any]:
             import yaml
 
             data = yaml.safe_load(text)
-    except Exception as exc:  # malformed YAML/JSON: report the parser's message
+    except Exception as exc:  # noqa: BLE001 - malformed YAML/JSON: report the parser's message
         raise ProblemError(field_name, f"{path} is not valid {'JSON' if str(path).endswith('.json') else 'YAML'}: "
                            f"{str(exc).splitlines()[0]}") from None
     if not isinstance(data, Mapping):
@@ -456,7 +457,7 @@ def problem_from_dict(data: Mapping[str, Any]) -> PlanProblem:
         raise ProblemError("problem", "expected a mapping")
     unknown = set(data) - _PROBLEM_KEYS
     if unknown:
-        raise ProblemError(sorted(unknown)[0], f"unknown key (known: {', '.join(sorted(_PROBLEM_KEYS))})")
+        raise ProblemError(min(unknown), f"unknown key (known: {', '.join(sorted(_PROBLEM_KEYS))})")
     env = load_environment(str(data.get("environment", "iss")))
     for key in ("start", "goal"):
         if key not in data:
@@ -464,7 +465,7 @@ def problem_from_dict(data: Mapping[str, Any]) -> PlanProblem:
     start = State.parse(data["start"], "start")
     goal_d = data["goal"]
     if isinstance(goal_d, Mapping) and set(goal_d) - {"position", "orientation"}:
-        raise ProblemError(f"goal.{sorted(set(goal_d) - {'position', 'orientation'})[0]}",
+        raise ProblemError(f"goal.{min(set(goal_d) - {'position', 'orientation'})}",
                            "unknown key (the goal is a pose: position, orientation)")
     goal = State.parse(goal_d, "goal")
     obstacles_d = data.get("obstacles") or []
@@ -480,12 +481,12 @@ def problem_from_dict(data: Mapping[str, Any]) -> PlanProblem:
     if lim_d:
         allowed = {"v_max", "w_max", "f_max", "m_max"}
         if set(lim_d) - allowed:
-            raise ProblemError(f"limits.{sorted(set(lim_d) - allowed)[0]}", f"unknown key (known: {', '.join(sorted(allowed))})")
+            raise ProblemError(f"limits.{min(set(lim_d) - allowed)}", f"unknown key (known: {', '.join(sorted(allowed))})")
         limits = Limits(**{k: _positive(lim_d.get(k, getattr(limits, k)), f"limits.{k}") for k in allowed})
     tol = data.get("goal_tolerance") or {}
     robot_d = data.get("robot") or {}
     if set(robot_d) - {"radius", "clearance", "mass", "inertia"}:
-        raise ProblemError(f"robot.{sorted(set(robot_d) - {'radius', 'clearance', 'mass', 'inertia'})[0]}", "unknown key")
+        raise ProblemError(f"robot.{min(set(robot_d) - {'radius', 'clearance', 'mass', 'inertia'})}", "unknown key")
     if "mass" in robot_d or "inertia" in robot_d:
         robot = replace(env.robot,
                         mass=_positive(robot_d.get("mass", env.robot.mass), "robot.mass"),

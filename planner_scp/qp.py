@@ -10,8 +10,8 @@ Constraint blocks (rows of ``A``; ``l <= A z <= u``):
            position box, zero terminal velocity and rate, planar fixes, per-axis limits;
 * dynamics ``x_{k+1} = psi_k + Ad_k (x_k - xr_k) + Bd_k (u_k - ur_k)`` (hard);
 * attitude vector part of ``q_goal^* (x) q_N`` inside ``+-sin(tol/2)/sqrt(3)`` (linear in q_N, exact);
-* norms    ``||v||, ||w||, ||F||, ||M||``: 7 fixed directions (cube faces and diagonals) plus the
-           tangent plane at the reference, an outer polytope exact at convergence;
+* norms    ``||v||, ||w||, ||F||, ||M||``: the per-axis box plus the tangent plane of the norm ball
+           at the reference, an outer polytope that is exact at convergence;
 * trust    ``|x_k - xr_k|_inf <= Delta + s_tr_k`` (penalised trust region, paper's olive term);
 * keep-out ``sd(r_ref) + n . (r - r_ref) + s_obs >= d_safe`` (penalised, paper's purple term);
 * slacks   ``s >= 0``.
@@ -36,8 +36,9 @@ from planner_scp.quaternion import conjugate, left_matrix
 
 INF = 1e30
 
-#: unit directions of the fixed part of the norm polytope: cube faces and cube diagonals
-NORM_DIRECTIONS = np.vstack([np.eye(3), np.array([[1, 1, 1], [1, 1, -1], [1, -1, 1], [-1, 1, 1]]) / np.sqrt(3.0)])
+#: unit directions of the fixed part of the norm polytope (the cube); with the tangent row at the
+#: reference this is exact at convergence, and measured faster than adding the cube diagonals
+NORM_DIRECTIONS = np.eye(3)
 
 # structural non-zeros of the discrete Jacobians (see dynamics.discretize)
 _AD_BLOCKS = [(R, R, "diag"), (R, V, "diag"), (V, V, "diag"), (Q, Q, "full"), (Q, W, "full"), (W, W, "full")]
@@ -97,7 +98,7 @@ class Scaling:
     length: float
 
     @staticmethod
-    def for_problem(problem: PlanProblem, enabled: bool = True) -> "Scaling":
+    def for_problem(problem: PlanProblem, enabled: bool = True) -> Scaling:
         if not enabled:
             return Scaling(np.zeros(NX), np.ones(NX), np.ones(NU), 1.0)
         lim = problem.limits

@@ -14,8 +14,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from planner_scp.problem import Box, PlanProblem, State, load_environment  # noqa: E402
-from planner_scp.quaternion import from_axis_angle  # noqa: E402
+from planner_scp.problem import Box, PlanProblem, State, load_environment
+from planner_scp.quaternion import from_axis_angle
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 

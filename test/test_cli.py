@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "planner_scp.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "planner_scp.cli", *args], capture_output=True, text=True, check=False,
                           cwd=cwd or ROOT, timeout=300, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 
 from planner_scp.feasibility import check
-from planner_scp.gusto import plan
 from planner_scp.guesses import cold_guess
+from planner_scp.gusto import plan
 from planner_scp.quaternion import angle_between
 from planner_scp.trajectory import Trajectory
 

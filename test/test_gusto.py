@@ -1,18 +1,18 @@
 """GuSTO: Algorithm 1's accept/reject logic and Delta/omega updates, and end-to-end solves."""
 
+import itertools
 import math
 
 import numpy as np
 import pytest
-
+from conftest import make_problem
 from independent_check import assert_feasible
+
 from planner_scp.gusto import GustoConfig, plan
 from planner_scp.problem import ProblemError
 from planner_scp.qp import ConvexSubproblem
 from planner_scp.quaternion import from_axis_angle, yaw_quaternion
 from planner_scp.result import PlanStatus
-
-from conftest import make_problem
 
 
 def _run(problem, **cfg):
@@ -49,7 +49,7 @@ def test_trust_region_rejection_raises_penalty_and_fails_past_omega_max(iss_rota
 def test_penalty_grows_while_keepout_is_violated_then_resets(iss_obstacle):
     _, hist = _run(iss_obstacle, penalty_init=1.0, max_iterations=8)
     accepted = [h for h in hist if h.accepted]
-    for prev, nxt in zip(accepted, accepted[1:]):
+    for prev, nxt in itertools.pairwise(accepted):
         if prev.constraint_violation > 5e-3:
             assert nxt.penalty == pytest.approx(prev.penalty * 5.0)
         else:
