@@ -64,7 +64,8 @@ def _positive(value: Any, name: str, allow_zero: bool = False) -> float:
 
 def _unit_quaternion(value: Any, name: str) -> np.ndarray:
     q = _vector(value, 4, name)
-    norm = float(np.linalg.norm(q))
+    with np.errstate(over="ignore"):
+        norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ProblemError(name, f"quaternion [qx, qy, qz, qw] must have unit norm, got norm {norm:.6g}")
     q = normalize(q)
@@ -432,6 +433,8 @@ def _read_mapping(path: Path, field_name: str) -> Mapping[str, Any]:
         text = Path(path).read_text()
     except OSError as exc:
         raise ProblemError(field_name, f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ProblemError(field_name, f"{path} is not a UTF-8 text file") from None
     try:
         if Path(path).suffix.lower() == ".json":
             data = json.loads(text)
