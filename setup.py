@@ -54,6 +54,8 @@ setup(
     entry_points={
         "console_scripts": [
             "planner-scp = planner_scp.cli:main",
+            "planner_scp = planner_scp.node:main",
+            "choreographer_sim = choreographer_sim.main:main",
         ],
     },
 )

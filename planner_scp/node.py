@@ -72,6 +72,10 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durabili
 #: Latched topics (registration, zones, current segment): late joiners get the last message.
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      history=HistoryPolicy.KEEP_LAST)
+#: Subscribers of latched topics keep more than one sample: several writers (e.g. every planner on
+#: mob/planner/register) deliver their last message at once, and a depth of 1 would drop all but one.
+LATCHED_SUB = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         history=HistoryPolicy.KEEP_LAST)
 FEEDBACK_PERIOD_S = 0.5
 _PARAM_TYPES = {"bool": ParameterType.PARAMETER_BOOL, "int": ParameterType.PARAMETER_INTEGER,
                 "double": ParameterType.PARAMETER_DOUBLE, "string": ParameterType.PARAMETER_STRING}
@@ -140,7 +144,7 @@ class PlannerNode(Node):
         self._pub_guess = self.create_publisher(Path, plan_topic(PLANNER_NAME, "initial_guess"), RELIABLE)
         self.create_subscription(Path, plan_topic(PLANNER_NAME, "goal"), self._on_goal, RELIABLE)
         self.create_subscription(Header, plan_topic(PLANNER_NAME, "cancel"), self._on_cancel, RELIABLE)
-        self.create_subscription(MarkerArray, ZONES_TOPIC, self._on_zones, LATCHED)
+        self.create_subscription(MarkerArray, ZONES_TOPIC, self._on_zones, LATCHED_SUB)
         self.create_timer(FEEDBACK_PERIOD_S, self._on_feedback_timer)
 
         import planner_scp.gusto  # noqa: F401 - load OSQP and the solver now, not on the first goal
@@ -326,8 +330,12 @@ class PlannerNode(Node):
         msg = rc.make_status(plan_topic(PLANNER_NAME, "status"), level_for(code), message, values, PLANNER_NAME)
         with self._pub_lock:
             self._pub_status.publish(msg)
-        log = self.get_logger().info if code > 0 else self.get_logger().warning
-        log(f"goal {job.request.goal_id}: {code.name} ({int(code)}): {message}")
+        text = f"goal {job.request.goal_id}: {code.name} ({int(code)}): {message}"
+        # rclpy requires one severity per call site: two calls, not a chosen method
+        if code > 0:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
 
     def _publish_feedback(self, job: _Job) -> None:
         elapsed = time.perf_counter() - (job.started or job.received)

@@ -1,0 +1,215 @@
+"""The planner_scp ROS 2 node over real rclpy (loopback DDS, one domain id per test, hard timeouts).
+
+Covers: a goal answered with a valid segment, status and initial guess; preemption and cancel;
+runtime parameters (take effect on the next plan, bad values rejected with the reason);
+malformed goals answered with NOT_ENOUGH_STATES / BAD_ARGUMENTS and a message.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from nav_msgs.msg import Path
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from ros_helpers import hard_timeout, make_collector, wait_for
+from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from choreographer_sim.system import to_parameters
+from planner_scp import node_logic
+from planner_scp import ros_convert as rc
+from planner_scp.node import LATCHED_SUB, RELIABLE, PlannerNode, plan_topic
+from planner_scp.ros_env import reserve_domain_id
+from planner_scp.ros_runtime import RosRuntime
+
+START = ((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
+GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
+FAR_GOAL = ((11.4, -6.0, 5.2), (0.0, 0.0, 0.258819, 0.9659258))
+KINDS = {n: s.kind for n, s in node_logic.PARAMETERS.items()}
+
+
+class Harness:
+    """A planner node, a client that publishes goals / cancels, and a collector of its outputs."""
+
+    def __init__(self, rt: RosRuntime, **params: object) -> None:
+        self.rt = rt
+        self.node = rt.add(PlannerNode(context=rt.context, parameter_overrides=to_parameters(params, KINDS)))
+        self.col = rt.add(make_collector(rt.context, {
+            plan_topic("scp", "status"): (DiagnosticStatus, RELIABLE),
+            plan_topic("scp", "feedback"): (DiagnosticStatus, RELIABLE),
+            plan_topic("scp", "result"): (MultiDOFJointTrajectory, RELIABLE),
+            plan_topic("scp", "initial_guess"): (Path, RELIABLE),
+            "mob/planner/register": (KeyValue, LATCHED_SUB),
+        }))
+        self.client = rt.add(rclpy.create_node("goal_client", context=rt.context))
+        self.pub_goal = self.client.create_publisher(Path, plan_topic("scp", "goal"), RELIABLE)
+        self.pub_cancel = self.client.create_publisher(Header, plan_topic("scp", "cancel"), RELIABLE)
+        self.params = self.client.create_client(SetParameters, "planner_scp/set_parameters")
+        wait_for(lambda: self.col.matched() and self.pub_goal.get_subscription_count() > 0
+                 and self.pub_cancel.get_subscription_count() > 0 and self.params.service_is_ready(),
+                 10.0, "planner topics and parameter service")
+        self._ns = 1_000_000_000
+
+    def send(self, poses, frame: str = "world") -> str:
+        self._ns += 1_000_000
+        stamp = rc.ns_to_stamp(self._ns)
+        self.pub_goal.publish(rc.make_path(poses, stamp, frame))
+        return str(rc.goal_id_of(stamp))
+
+    def cancel(self, goal_id: str) -> None:
+        sec, nsec = goal_id.split(".")
+        self.pub_cancel.publish(rc.header(rc.ns_to_stamp(int(sec) * 1_000_000_000 + int(nsec))))
+
+    def statuses(self, goal_id: str) -> list[dict[str, str]]:
+        out = []
+        for m in self.col.get(plan_topic("scp", "status")):
+            v = rc.status_values(m)
+            if v["goal_id"] == goal_id:
+                out.append({**v, "_message": m.message, "_level": rc.status_level(m)})
+        return out
+
+    def status(self, goal_id: str, timeout_s: float = 20.0) -> dict[str, str]:
+        return wait_for(lambda: (self.statuses(goal_id) or [None])[0], timeout_s, f"status of goal {goal_id}")
+
+    def results(self, goal_id: str) -> list[MultiDOFJointTrajectory]:
+        return [m for m in self.col.get(plan_topic("scp", "result")) if str(rc.goal_id_of(m.header.stamp)) == goal_id]
+
+    def feedback(self, goal_id: str) -> list[dict[str, str]]:
+        return [v for m in self.col.get(plan_topic("scp", "feedback")) if (v := rc.status_values(m))["goal_id"] == goal_id]
+
+    def set_parameters(self, **values: object):
+        req = SetParameters.Request()
+        req.parameters = [p.to_parameter_msg() for p in to_parameters(values, KINDS)]
+        fut = self.params.call_async(req)
+        wait_for(fut.done, 10.0, "set_parameters response")
+        return fut.result().results
+
+
+def _check_segment(msg: MultiDOFJointTrajectory, start, goal, n_knots: int) -> None:
+    seg = rc.msg_to_segment(msg)
+    assert msg.joint_names == ["body"] and msg.header.frame_id == "world"
+    assert len(seg) == n_knots + 1  # knot spacing < 1 s: one setpoint per knot
+    assert np.all(np.diff(seg.t) > 0) and seg.t[0] == 0.0
+    np.testing.assert_allclose(seg.position[0], start[0], atol=1e-9)
+    assert np.linalg.norm(seg.position[-1] - np.asarray(goal[0])) <= 0.01 + 1e-6
+    assert np.allclose(np.linalg.norm(seg.orientation, axis=1), 1.0, atol=1e-6)
+    assert np.linalg.norm(seg.velocity[-1]) == 0.0 and np.linalg.norm(seg.accel[-1]) == 0.0
+    # accelerations respect the default limits (accel 0.0175 m/s^2, speed 0.2 m/s), 1 % slack
+    assert np.max(np.linalg.norm(seg.accel, axis=1)) <= 0.0175 * 1.01
+    assert np.max(np.linalg.norm(seg.velocity, axis=1)) <= 0.2 * 1.01
+    # consecutive setpoints are consistent with constant acceleration in between
+    p, _, _, _ = seg.sample_many(seg.t[1:] - 1e-9)
+    assert np.max(np.linalg.norm(p - seg.position[1:], axis=1)) < 1e-3
+
+
+def test_goal_answered_with_segment_status_and_guess():
+    with hard_timeout(60), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, num_knots=30)
+        reg = wait_for(lambda: h.col.get("mob/planner/register"), 5.0, "registration")
+        assert reg[0].key == "scp" and reg[0].value
+        gid = h.send([START, GOAL])
+        st = h.status(gid)
+        assert st["response"] == "1" and st["response_name"] == "SUCCESS" and st["_level"] == 0
+        for key in ("initial_guess", "scp_iterations", "qp_iterations", "solve_time_s", "cost", "num_knots"):
+            assert key in st, key
+        assert st["initial_guess"] == "cold" and int(st["scp_iterations"]) >= 1 and int(st["qp_iterations"]) > 0
+        assert math.isfinite(float(st["cost"])) and st["num_knots"] == "30"
+        results = wait_for(lambda: h.results(gid), 5.0, "result")
+        assert len(results) == 1
+        _check_segment(results[0], START, GOAL, 30)
+        guess = [m for m in h.col.get(plan_topic("scp", "initial_guess"))
+                 if str(rc.goal_id_of(m.header.stamp)) == gid]
+        assert len(guess) == 1 and len(guess[0].poses) == 31
+        fb = h.feedback(gid)
+        assert fb and {"scp_iteration", "qp_iterations", "perc_complete", "secs_remaining"} <= set(fb[-1])
+        time.sleep(0.2)
+        assert len(h.statuses(gid)) == 1  # exactly one status per goal
+
+
+def test_preempt_and_cancel():
+    with hard_timeout(90), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, num_knots=300)  # slow enough that the first SCP iteration takes a while
+        slow = h.send([START, FAR_GOAL])
+        wait_for(lambda: any(f["state"] == "solving" for f in h.feedback(slow)), 10.0, "the slow plan to start")
+        assert [r.successful for r in h.set_parameters(num_knots=30)] == [True]  # served while solving
+        fast = h.send([START, GOAL])
+        st = h.status(slow, 2.0)  # PREEMPTED is published at once, not after the solver stops
+        assert st["response"] == "0" and st["response_name"] == "PREEMPTED" and fast in st["_message"]
+        st2 = h.status(fast, 30.0)
+        assert st2["response"] == "1" and st2["num_knots"] == "30"
+        assert not h.results(slow) and len(h.results(fast)) == 1
+
+        assert [r.successful for r in h.set_parameters(num_knots=300)] == [True]
+        slow2 = h.send([START, FAR_GOAL])
+        wait_for(lambda: any(f["state"] == "solving" for f in h.feedback(slow2)), 10.0, "the second slow plan")
+        t0 = time.monotonic()
+        h.cancel(slow2)
+        st3 = h.status(slow2, 2.0)
+        assert st3["response"] == "2" and st3["response_name"] == "CANCELLED" and st3["_level"] == 1
+        assert time.monotonic() - t0 < 2.0
+        wait_for(lambda: not h.node.busy, 30.0, "the worker to stop")
+        time.sleep(0.2)
+        assert not h.results(slow2) and len(h.statuses(slow2)) == 1 and len(h.statuses(slow)) == 1
+
+
+def test_parameters_take_effect_and_bad_values_are_rejected():
+    with hard_timeout(60), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, num_knots=30)
+        gid = h.send([START, GOAL])
+        assert h.status(gid)["num_knots"] == "30"
+        ok = h.set_parameters(num_knots=24, max_iterations=15, desired_rate=5.0, initial_guess="cold",
+                              osqp_eps_abs=1e-4)
+        assert all(r.successful for r in ok), [r.reason for r in ok]
+        assert h.node.get_parameter("num_knots").value == 24
+        gid2 = h.send([START, GOAL])
+        st = h.status(gid2)
+        assert st["response"] == "1" and st["num_knots"] == "24"
+        seg = rc.msg_to_segment(wait_for(lambda: h.results(gid2), 5.0, "result")[0])
+        assert np.max(np.diff(seg.t)) <= 1.0 / 5.0 + 1e-9  # desired_rate 5 Hz subdivides the 0.58 s knots
+        bad = {
+            "max_iterations": (0, "max_iterations must be an integer in [1, 1000]"),
+            "initial_guess": ("warm", "initial_guess must be one of cold, nn, auto"),
+            "desired_vel": (-0.1, "desired_vel must be in (0, 1]"),
+            "environment": ("mars", "cannot load environment 'mars'"),
+            "horizon_rule": ("sometimes", "horizon_rule must be one of auto, fixed"),
+            "model_path": ("/nonexistent/model.pt", "does not exist"),
+            "osqp_eps_rel": (float("nan"), "must be finite"),
+        }
+        for name, (value, reason) in bad.items():
+            (res,) = h.set_parameters(**{name: value})
+            assert not res.successful and reason in res.reason, (name, res.reason)
+        (res,) = h.set_parameters(num_knots=2.5)  # wrong type: rclpy's own check
+        assert not res.successful and "type" in res.reason.lower()
+        assert h.node.get_parameter("num_knots").value == 24 and h.node.get_parameter("max_iterations").value == 15
+
+
+@pytest.mark.parametrize(("poses", "frame", "code", "text"), [
+    ([], "world", -1, "at least 2 poses"),
+    ([START], "world", -1, "at least 2 poses"),
+    ([START, ((float("nan"), -6.8, 5.0), (0.0, 0.0, 0.0, 1.0))], "world", -8, "poses[1].position is not finite"),
+    ([START, ((11.2, -6.8, 5.0), (0.0, 0.0, 0.5, 0.5))], "world", -8, "poses[1].orientation must be a unit quaternion"),
+    ([START, GOAL], "body", -8, "frame_id is 'body', expected 'world'"),
+    ([START, ((20.0, -6.8, 5.0), (0.0, 0.0, 0.0, 1.0))], "world", -8, "goal.position"),
+])
+def test_malformed_goals(poses, frame, code, text):
+    with hard_timeout(45), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, num_knots=30)
+        gid = h.send(poses, frame)
+        st = h.status(gid)
+        assert int(st["response"]) == code and text in st["_message"], st
+        assert st["_level"] == 2 and st["response_name"] == node_logic.PlanResponse(code).name
+        assert not h.results(gid)
+        # the node still plans afterwards
+        assert h.status(h.send([START, GOAL]))["response"] == "1"
+
+
+def test_parameter_overrides_are_validated_at_start():
+    with (hard_timeout(30), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt,
+          pytest.raises(ValueError, match="max_iterations must be an integer")):
+            PlannerNode(context=rt.context, parameter_overrides=[Parameter("max_iterations", value=0)])
