@@ -1,8 +1,10 @@
 """Initial guesses (reference trajectories) for GuSTO's first linearisation.
 
 ``cold``: the straight line from start to goal with slerped attitude, zero velocity, zero rate
-and zero controls (Astrobee's flight initialisation). Other providers (the learned warm start,
-``auto``) register themselves with :func:`register_guess` so the solver never imports them.
+and zero controls (Astrobee's flight initialisation). ``geometric``: a collision-free path,
+time-parametrised (:mod:`planner_scp.geometric`). ``auto``: the best-scoring of the candidates
+(:mod:`planner_scp.auto_guess`). The learned warm start ``nn`` registers itself with
+:func:`register_guess` from :mod:`planner_scp.learning.warm_start`.
 """
 
 from __future__ import annotations
@@ -42,14 +44,28 @@ def cold_guess(problem: PlanProblem) -> Trajectory:
     return Trajectory(t=t, x=x, u=np.zeros((problem.num_knots, NU)))
 
 
+def _geometric(problem: PlanProblem) -> Trajectory:
+    from planner_scp.geometric import geometric_guess
+
+    return geometric_guess(problem)
+
+
+def _auto(problem: PlanProblem) -> tuple[Trajectory, str]:
+    from planner_scp.auto_guess import auto_guess
+
+    return auto_guess(problem)
+
+
 register_guess("cold", cold_guess)
+register_guess("geometric", _geometric)
+register_guess("auto", _auto)
 
 
 def _load_optional_providers() -> None:
     """Learned providers live in planner_scp.learning; import them only when asked for."""
     if "nn" not in _PROVIDERS:
         try:
-            import planner_scp.learning.warm_start  # noqa: F401  (registers "nn" and "auto")
+            import planner_scp.learning.warm_start  # noqa: F401  (registers "nn")
         except ImportError:
             pass
 

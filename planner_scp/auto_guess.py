@@ -1,0 +1,82 @@
+"""The ``auto`` initial guess: score several candidates cheaply before the first QP, start from the best.
+
+Candidates: the learned warm start (``nn``, when a model is available and its input is not
+out-of-distribution), the geometric path around the obstacles, and the cold straight line.
+Each is scored on what makes GuSTO's first iterations expensive, all in the QP's scaled units:
+
+* collision depth: summed keep-out violation ``max(d_safe - sd, 0)`` over knots and boxes;
+* dynamics residual: summed ``|psi(x_k, u_k) - x_{k+1}|`` of the true discrete dynamics;
+* limit violations: summed excess of ``||v||, ||w||, ||F||, ||M||`` over their limits;
+* predicted cost: the guess's mean control cost per knot, normalised at full force.
+
+``score = w_collision * depth + residual + limits + w_cost * cost``; the lowest score wins and
+its kind is reported as ``auto:<kind>`` in the plan result (and from there in the node's status
+and the bags).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner_scp.dynamics import R, V, W, discretize
+from planner_scp.problem import PlanProblem
+from planner_scp.qp import Scaling
+from planner_scp.trajectory import Trajectory
+
+COLLISION_WEIGHT = 20.0
+COST_WEIGHT = 0.1
+
+
+@dataclass(frozen=True)
+class CandidateScore:
+    kind: str
+    collision: float
+    residual: float
+    limits: float
+    cost: float
+
+    @property
+    def total(self) -> float:
+        return COLLISION_WEIGHT * self.collision + self.residual + self.limits + COST_WEIGHT * self.cost
+
+
+def score(problem: PlanProblem, traj: Trajectory, kind: str) -> CandidateScore:
+    sc = Scaling.for_problem(problem)
+    lim = problem.limits
+    x, u = traj.x, traj.u
+    depth = 0.0
+    for box in problem.obstacles:
+        sd, _ = box.signed_distance(x[:, R])
+        depth += float(np.sum(np.maximum(problem.safe_distance - sd, 0.0)))
+    psi, _, _ = discretize(x[:-1], u, problem.dt, problem.robot)
+    residual = float(np.sum(np.linalg.norm((psi - x[1:]) / sc.x_scale, axis=1)))
+    excess = 0.0
+    for values, limit in ((x[:, V], lim.v_max), (x[:, W], lim.w_max), (u[:, :3], lim.f_max), (u[:, 3:], lim.m_max)):
+        excess += float(np.sum(np.maximum(np.linalg.norm(values, axis=1) / limit - 1.0, 0.0)))
+    cost = float(np.mean(np.sum((u[:, :3] / lim.f_max) ** 2, axis=1) + np.sum((u[:, 3:] / lim.f_max) ** 2, axis=1)))
+    return CandidateScore(kind, depth / sc.length, residual, excess, cost)
+
+
+def candidates(problem: PlanProblem) -> list[tuple[str, Trajectory]]:
+    """The candidate guesses available for ``problem`` (the learned one only when usable)."""
+    from planner_scp.geometric import geometric_guess
+    from planner_scp.guesses import cold_guess
+
+    out = [("cold", cold_guess(problem)), ("geometric", geometric_guess(problem))]
+    try:
+        from planner_scp.learning.warm_start import learned_candidate
+    except ImportError:
+        return out
+    learned = learned_candidate(problem)
+    if learned is not None:
+        out.insert(0, ("nn", learned))
+    return out
+
+
+def auto_guess(problem: PlanProblem) -> tuple[Trajectory, str]:
+    """The best-scoring candidate and ``auto:<kind>``."""
+    scored = [(score(problem, traj, kind), traj) for kind, traj in candidates(problem)]
+    best, traj = min(scored, key=lambda item: item[0].total)
+    return traj, f"auto:{best.kind}"

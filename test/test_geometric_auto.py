@@ -1,0 +1,57 @@
+"""Geometric initial guess (path around the boxes, timed) and the auto selection among candidates."""
+
+import itertools
+
+import numpy as np
+import pytest
+from conftest import make_problem
+
+from planner_scp.auto_guess import candidates, score
+from planner_scp.dynamics import discretize
+from planner_scp.geometric import geometric_guess, segment_is_free, waypoints
+from planner_scp.guesses import cold_guess
+from planner_scp.gusto import plan
+
+
+def test_straight_line_when_free_and_dynamically_consistent(iss_rotation):
+    pts = waypoints(iss_rotation)
+    assert len(pts) == 2
+    g = geometric_guess(iss_rotation)
+    psi, _, _ = discretize(g.x[:-1], g.u, iss_rotation.dt, iss_rotation.robot)
+    assert np.max(np.abs(psi - g.x[1:])) < 1e-3  # the timed motion is (nearly) a solution of the dynamics
+    assert np.allclose(g.x[-1, :3], iss_rotation.goal.position) and np.allclose(g.x[-1, 3:6], 0)
+    q_end = g.x[-1, 6:10]
+    assert abs(abs(q_end @ iss_rotation.goal.orientation) - 1) < 1e-9
+
+
+@pytest.mark.parametrize("env_name", ["iss", "granite"])
+def test_path_goes_around_obstacles(env_name, request):
+    env = request.getfixturevalue(env_name)
+    if env_name == "iss":
+        pb = make_problem(env, [10.9, -8.3, 4.85], [10.9, -5.6, 4.85],
+                          obstacles=[([10.5, -7.6, 4.3], [11.3, -7.3, 5.4]), ([10.6, -6.6, 4.5], [11.2, -6.3, 5.2])],
+                          num_knots=40)
+    else:
+        pb = make_problem(env, [0.64, -0.3, -0.675], [-0.2, 0.3, -0.675],
+                          obstacles=[([0.14, -0.21, -2.0], [0.24, 0.09, 0.0])], num_knots=40)
+    pts = waypoints(pb)
+    assert len(pts) > 2
+    assert all(segment_is_free(a, b, pb.obstacles, pb.safe_distance - 1e-3) for a, b in itertools.pairwise(pts))
+    g = geometric_guess(pb)
+    for box in pb.obstacles:
+        assert np.min(box.signed_distance(g.x[:, :3])[0]) >= pb.safe_distance - 1e-6
+    if env.planar:
+        assert np.allclose(g.x[:, 2], env.plane_z)
+    res = plan(pb, initial_guess="geometric")
+    assert res.solved and res.initial_guess == "geometric"
+
+
+def test_auto_scores_and_reports_the_winner(iss_obstacle):
+    kinds = [k for k, _ in candidates(iss_obstacle)]
+    assert {"cold", "geometric"} <= set(kinds)
+    cold = score(iss_obstacle, cold_guess(iss_obstacle), "cold")
+    geo = score(iss_obstacle, geometric_guess(iss_obstacle), "geometric")
+    assert cold.collision > 0 and geo.collision == 0  # the straight line crosses the box, the path does not
+    assert geo.total < cold.total
+    res = plan(iss_obstacle, initial_guess="auto")
+    assert res.solved and res.initial_guess.startswith("auto:") and res.initial_guess != "auto:cold"
