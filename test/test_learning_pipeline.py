@@ -83,11 +83,14 @@ def test_training_reduces_validation_loss_and_model_round_trips(tmp_path, tiny_d
     from planner_scp.learning.model import WarmStartModel
     from planner_scp.learning.train import TrainConfig, train
 
-    result = train(tiny_dataset, tmp_path / "m", TrainConfig(epochs=40, patience=40, batch_size=8, val_fraction=0.2,
-                                                             test_fraction=0.0, threads=1))
-    val = [h["val_mse"] for h in result.history]
-    assert result.history[0]["epoch"] == -1  # the untrained network's loss comes first
+    settings = {"epochs": 40, "patience": 40, "batch_size": 8, "val_fraction": 0.2, "test_fraction": 0.0, "threads": 1}
+    plain = train(tiny_dataset, None, TrainConfig(prior=False, **settings))  # the coefficients themselves
+    val = [h["val_mse"] for h in plain.history]
+    assert plain.history[0]["epoch"] == -1  # the untrained network's loss comes first
     assert min(val[1:]) < 0.5 * val[0]
+    result = train(tiny_dataset, tmp_path / "m", TrainConfig(**settings))  # residual from the analytic prior
+    val = [h["val_mse"] for h in result.history]
+    assert min(val[1:]) < val[0]
     loaded = WarmStartModel.load(tmp_path / "m")
     feats = ds.load(tiny_dataset)["features"]
     assert np.array_equal(loaded.predict(feats), result.model.predict(feats))
@@ -112,7 +115,7 @@ def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
     report = evaluate(tmp_path / "ev", config, jobs=1, progress=False)
     results = json.loads((tmp_path / "ev" / "results.json").read_text())
     group = results["groups"]["iss/TransOnly"]
-    assert set(group["methods"]) == {"cold", "warm", "oracle", "fit"}
+    assert set(group["methods"]) == {"cold", "warm", "prior", "oracle", "fit"}
     assert "reduction_of_mean_ci95" in group["vs_cold"]["warm"]["qp_iterations"]
     assert "iss/TransOnly" in results["bar"]
     assert "| iss/Obs_OOD | warm |" in report.markdown

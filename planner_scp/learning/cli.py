@@ -55,7 +55,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from planner_scp.learning.train import TrainConfig, train
 
     config = TrainConfig(seed=args.seed, epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
-                         patience=args.patience, weight_decay=args.weight_decay)
+                         patience=args.patience, weight_decay=args.weight_decay, prior=not args.no_prior)
     result = train(args.datasets, args.output, config, progress=not args.quiet)
     print(json.dumps(result.metrics, indent=1))
     return 0
@@ -68,7 +68,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     config = EvalConfig(environments=tuple(args.env or ("iss", "granite")), categories=tuple(args.category or CATEGORIES),
                         per_category=args.per_category,
                         seed=args.seed, num_knots=args.num_knots, model=args.model, solver=dict(args.set or []),
-                        oracle=not args.no_oracle)
+                        oracle=not args.no_oracle, fit_oracle=not args.no_diagnostics,
+                        prior_baseline=not args.no_diagnostics)
     report = evaluate(args.output, config, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet)
     print(report.markdown)
     return 0
@@ -105,6 +106,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--lr", type=float, default=1e-3)
     t.add_argument("--patience", type=int, default=60, help="epochs without validation gain before stopping")
     t.add_argument("--weight-decay", type=float, default=0.0)
+    t.add_argument("--no-prior", action="store_true",
+                   help="learn the coefficients themselves, not the residual from the analytic rest-to-rest guess")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=_cmd_train)
 
@@ -120,6 +123,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--num-knots", type=int, default=40)
     e.add_argument("--model", default=None, help="model prefix or .pt (default: the shipped model)")
     e.add_argument("--no-oracle", action="store_true", help="skip the oracle row")
+    e.add_argument("--no-diagnostics", action="store_true",
+                   help="skip the 'fit' (cubic fit of the solution) and 'prior' (analytic guess) rows")
     e.add_argument("--jobs", type=int, default=-1)
     e.add_argument("--scheduler", help="Dask scheduler address (tcp://...)")
     e.add_argument("--set", action="append", type=_override, metavar="NAME=VALUE", help="GustoConfig override")

@@ -9,7 +9,10 @@ training set does not use) the same worker solves, in turn:
   start can do with this solver (its first QP still starts from zero duals);
 * ``fit``    (optional) warm start from the cubic fit of that solution replayed like the network's
   output: the best any cubic predictor can do; the gap warm -> fit is the learning error, the gap
-  fit -> oracle the cost of the cubic representation.
+  fit -> oracle the cost of the cubic representation;
+* ``prior``  (optional) the analytic rest-to-rest guess the network's output is a residual on
+  (:func:`planner_scp.learning.targets.prior_coefficients`), replayed the same way: what the
+  network adds beyond it is the gap prior -> warm.
 
 Results are paired per instance. Per environment and category (and both environments pooled) the
 summary gives mean and median optimal cost, SCP iterations, QP (OSQP ADMM) iterations and run
@@ -39,7 +42,7 @@ import numpy as np
 from planner_scp.learning.dataset import SLUGS
 from planner_scp.learning.parallel import map_unordered
 
-METHODS = ("cold", "warm", "oracle", "fit")
+METHODS = ("cold", "warm", "prior", "fit", "oracle")
 METRICS = ("cost", "scp_iterations", "qp_iterations", "solve_time_s")
 #: the paper's flight Table I (cold -> warm), for the report
 PAPER_TABLE_I = {
@@ -67,6 +70,7 @@ class EvalConfig:
     solver: dict[str, Any] = field(default_factory=dict)  # GustoConfig overrides (same for all methods)
     oracle: bool = True
     fit_oracle: bool = True
+    prior_baseline: bool = True
     shard_size: int = 5
     bootstrap: int = 2000
 
@@ -108,7 +112,7 @@ def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
     from planner_scp.learning import polyfit
     from planner_scp.learning.features import encode
     from planner_scp.learning.sampler import sample_problem
-    from planner_scp.learning.targets import to_normalised
+    from planner_scp.learning.targets import prior_coefficients, to_normalised
     from planner_scp.learning.warm_start import load_cached, predict, trajectory_from_coefficients
 
     solver = GustoConfig().with_overrides(config.solver, field_prefix="solver")
@@ -129,11 +133,13 @@ def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
                                "horizon_s": problem.horizon_s, "guess_time_s": inference}
         row["cold"], cold = _run(problem, solver, "cold")
         row["warm"], _ = _run(problem, solver, nn)
+        features, sign = encode(problem)
+        if config.prior_baseline:
+            row["prior"], _ = _run(problem, solver, trajectory_from_coefficients(problem, prior_coefficients(features), sign))
         if config.oracle and cold.trajectory is not None:
             row["oracle"], _ = _run(problem, solver, cold.trajectory)
         if config.fit_oracle and cold.trajectory is not None:
             robot = problem.robot
-            _, sign = encode(problem)
             xn, un = to_normalised(cold.trajectory.x, cold.trajectory.u, problem.start.position, sign,
                                    problem.horizon_s, robot.mass, robot.inertia)
             guess = trajectory_from_coefficients(problem, polyfit.fit(xn, un), sign)
@@ -360,6 +366,19 @@ def _model_meta(config: EvalConfig) -> dict[str, Any]:
     return {"model": str(config.model or "default"), "weights_sha256": hashlib.sha256(pt.read_bytes()).hexdigest()}
 
 
+def _solver_dirty() -> bool | None:
+    """Whether the solver core has uncommitted changes (its owner tunes it while we measure)."""
+    import subprocess
+
+    core = [f"planner_scp/{m}.py" for m in ("problem", "dynamics", "qp", "gusto", "guesses", "collision", "feasibility")]
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--", *core], check=False, capture_output=True, text=True,
+                             cwd=Path(__file__).resolve().parents[2], timeout=5)
+        return bool(out.stdout.strip()) if out.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 def _write_csv(path: Path, rows: list[dict]) -> None:
     cols = ["environment", "category", "index", "horizon_s", "guess_time_s"]
     fields_ = ["status", "cost", "scp_iterations", "qp_iterations", "first_qp_iterations", "solve_time_s"]
@@ -392,7 +411,11 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
     directory = Path(directory)
     (directory / "rows").mkdir(parents=True, exist_ok=True)
     meta = _model_meta(config)
-    settings = {"config": asdict(config), **meta}
+    from planner_scp.gusto import GustoConfig
+    from planner_scp.learning.dataset import _git_commit
+
+    settings = {"config": asdict(config), **meta, "git_commit": _git_commit(), "solver_dirty": _solver_dirty(),
+                "solver_config": GustoConfig().with_overrides(config.solver).to_dict()}
     cfg_path = directory / "config.json"
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())

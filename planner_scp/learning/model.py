@@ -10,9 +10,10 @@ A model is two files with a common prefix:
   the SHA-256 of the training data manifest and of the weights file, training settings and
   metrics.
 
-The network maps normalised inputs to normalised outputs (:class:`Normalisation`);
-:meth:`WarmStartModel.predict` applies both maps, so callers see features in and monomial
-coefficients (target units) out.
+The network maps normalised inputs to the normalised *residual* of the coefficients from an
+analytic rest-to-rest guess (:func:`planner_scp.learning.targets.prior_coefficients`);
+:meth:`WarmStartModel.predict` applies the maps and adds the prior back, so callers see
+features in and monomial coefficients (target units) out.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from torch import nn
 
 from planner_scp.learning import polyfit
 from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE, NUM_FEATURES
+from planner_scp.learning.targets import PRIOR_NAME, prior_coefficients
 
 FORMAT = "planner_scp.warm_start_model/1"
 HIDDEN = (256, 512, 256)
@@ -139,8 +141,11 @@ class WarmStartModel:
     net: WarmStartMLP
     norm: Normalisation
     metadata: dict[str, Any] = field(default_factory=dict)
+    prior: str | None = PRIOR_NAME  # the network predicts the residual from this analytic guess
 
     def __post_init__(self) -> None:
+        if self.prior not in (None, PRIOR_NAME):
+            raise ValueError(f"unknown output prior {self.prior!r} (known: {PRIOR_NAME})")
         self.net.eval()
         self._in_mean = torch.as_tensor(self.norm.input_mean, dtype=torch.float32)
         self._in_std = torch.as_tensor(self.norm.input_std, dtype=torch.float32)
@@ -154,7 +159,13 @@ class WarmStartModel:
         f = np.asarray(features, dtype=np.float32)
         with torch.inference_mode():
             out = self.predict_normalised(torch.from_numpy(f.reshape(-1, NUM_FEATURES))).numpy()
-        return self.norm.denormalise_outputs(out).reshape(*f.shape[:-1], polyfit.NUM_COEFFICIENTS)
+        coeffs = self.norm.denormalise_outputs(out).reshape(*f.shape[:-1], polyfit.NUM_COEFFICIENTS)
+        return coeffs + self.prior_of(features)
+
+    def prior_of(self, features: np.ndarray) -> np.ndarray:
+        """The analytic part of the prediction (zeros when the model has no prior)."""
+        f = np.asarray(features, dtype=float)
+        return prior_coefficients(f) if self.prior else np.zeros(f.shape[:-1] + (polyfit.NUM_COEFFICIENTS,))
 
     # ------------------------------------------------------------------ files
     def save(self, prefix: str | Path, extra: dict[str, Any] | None = None) -> tuple[Path, Path]:
@@ -173,7 +184,9 @@ class WarmStartModel:
             "inputs": {"names": list(FEATURE_NAMES), "no_obstacle": NO_OBSTACLE,
                        "note": "start q sign: qw >= 0; goal q sign: q0 . q1 >= 0; see planner_scp.learning.features"},
             "outputs": {"layout": polyfit.COEFFICIENT_LAYOUT,
-                        "units": "r - r0, v T, s q, w T, F T^2 / m, M T^2 / J (planner_scp.learning.targets)"},
+                        "units": "r - r0, v T, s q, w T, F T^2 / m, M T^2 / J (planner_scp.learning.targets)",
+                        "prior": self.prior,
+                        "prediction": "coefficients = prior(features) + denormalise(network(normalised features))"},
             "normalisation": self.norm.to_dict(),
             "weights_file": pt.name,
             "weights_sha256": hashlib.sha256(pt.read_bytes()).hexdigest(),
@@ -198,7 +211,8 @@ class WarmStartModel:
         net = WarmStartMLP(sizes[0], tuple(sizes[1:-1]), sizes[-1])
         state = torch.load(pt, map_location="cpu", weights_only=True)
         net.load_state_dict(state)
-        return WarmStartModel(net, Normalisation.from_dict(meta["normalisation"]), meta)
+        prior = meta.get("outputs", {}).get("prior")
+        return WarmStartModel(net, Normalisation.from_dict(meta["normalisation"]), meta, prior)
 
 
 def _atomic(path: Path, write, binary: bool = True) -> None:

@@ -28,7 +28,7 @@ import torch
 from planner_scp.learning import polyfit
 from planner_scp.learning.dataset import Dataset, load
 from planner_scp.learning.model import Normalisation, WarmStartMLP, WarmStartModel
-from planner_scp.learning.targets import from_normalised, to_normalised
+from planner_scp.learning.targets import PRIOR_NAME, from_normalised, prior_coefficients, to_normalised
 from planner_scp.learning.warm_start import fix_endpoints
 from planner_scp.quaternion import angle_between, normalize, slerp
 
@@ -48,6 +48,7 @@ class TrainConfig:
     val_fraction: float = 0.1
     test_fraction: float = 0.1
     threads: int = 0  # torch intra-op threads for training (0: torch's default)
+    prior: bool = True  # learn the residual from the analytic rest-to-rest guess (targets.prior_coefficients)
 
 
 @dataclass
@@ -131,8 +132,11 @@ def fit_model(inputs: np.ndarray, targets: np.ndarray, split: dict[str, np.ndarr
     if config.threads:
         torch.set_num_threads(config.threads)
     tr, va = split["train"], split["val"]
+    prior = PRIOR_NAME if config.prior else None
+    if prior:
+        targets = targets - prior_coefficients(inputs)  # the network learns the residual
     norm = Normalisation.fit(inputs[tr], targets[tr])
-    model = WarmStartModel(WarmStartMLP(), norm)
+    model = WarmStartModel(WarmStartMLP(), norm, prior=prior)
     to_t = lambda a: torch.as_tensor(a, dtype=torch.float32)
     x_tr, x_va = to_t(inputs[tr]), to_t(inputs[va])
     y_tr = to_t(norm.normalise_outputs(targets[tr]))
@@ -195,8 +199,10 @@ def train(datasets: str | Path | Sequence[str | Path], output: str | Path | None
     norm = model.norm
     to_t = lambda a: torch.as_tensor(a, dtype=torch.float32)
 
+    residual = targets - model.prior_of(inputs)
+
     def mse(idx: np.ndarray) -> float:
-        return _mse(model, to_t(inputs[idx]), to_t(norm.normalise_outputs(targets[idx]))) if len(idx) else math.nan
+        return _mse(model, to_t(inputs[idx]), to_t(norm.normalise_outputs(residual[idx]))) if len(idx) else math.nan
 
     best = min(history[1:], key=lambda h: h["val_mse"])
     metrics: dict[str, Any] = {
@@ -211,6 +217,7 @@ def train(datasets: str | Path | Sequence[str | Path], output: str | Path | None
     pred = model.predict(inputs[test])
     metrics["test_trajectory_error"] = {"network": trajectory_errors(sub, pred),
                                         "cubic_fit": trajectory_errors(sub, targets[test]),
+                                        "prior_only": trajectory_errors(sub, prior_coefficients(inputs[test])),
                                         "cold_guess": cold_errors(sub)}
     groups = {}
     for env in sorted(set(sub["environment"])):
