@@ -1,0 +1,210 @@
+"""Read one or more rosbag2/MCAP bags of mission runs into plain Python records.
+
+Only the bags are read (rosbags' AnyReader), never any planner memory. Plans are labelled with
+the mission leg active when their status was published (``/mission/event`` leg_start/leg_end
+events carry trajectory id, category, cold/warm mode and leg index). A corrupt or truncated bag
+raises :class:`BagError` naming the file and saying how much was read before the damage.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+PLAN_STATUS = "/mob/planner_scp/plan/status"
+PLAN_GUESS = "/mob/planner_scp/plan/initial_guess"
+PLAN_RESULT = "/mob/planner_scp/plan/result"
+TRUTH = "/loc/truth/pose"
+MISSION = "/mission/event"
+MOTION_RESULT = "/mob/motion/result"
+
+
+class BagError(RuntimeError):
+    """A bag could not be read (fully); ``path`` names it, ``messages_read`` says how far it got."""
+
+    def __init__(self, path: Path, reason: str, messages_read: int = 0):
+        self.path, self.reason, self.messages_read = Path(path), reason, messages_read
+        super().__init__(f"{path}: {reason} (read {messages_read} messages before the error)")
+
+
+def _num(text: str) -> float | int | str:
+    try:
+        value = int(text)
+        return value
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+_TEXT_KEYS = {"goal_id", "trajectory", "category", "mode", "event", "initial_guess", "plan_status", "reason"}
+
+
+def _values(msg) -> dict[str, object]:
+    """Key/values with numbers parsed, except identifiers and labels, which stay text."""
+    return {kv.key: kv.value if kv.key in _TEXT_KEYS else _num(kv.value) for kv in msg.values}
+
+
+def _stamp(header) -> float:
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
+
+
+@dataclass
+class PlanRecord:
+    time_s: float
+    bag: str
+    goal_id: str
+    response: int
+    message: str
+    values: dict[str, object]
+    trajectory: str = ""
+    category: str = ""
+    mode: str = ""
+    leg: int = -1
+
+    def get(self, key: str, default: float = math.nan) -> float:
+        v = self.values.get(key, default)
+        return float(v) if isinstance(v, (int, float)) else default
+
+
+@dataclass
+class LegRecord:
+    bag: str
+    trajectory: str
+    category: str
+    mode: str
+    leg: int
+    start_s: float
+    end_s: float = math.nan
+    motion_response: int | None = None
+    aborted: bool = False
+    reason: str = ""
+    values: dict[str, object] = field(default_factory=dict)
+
+
+@dataclass
+class PathArrays:
+    t: np.ndarray
+    position: np.ndarray
+    orientation: np.ndarray
+
+
+@dataclass
+class FlightLog:
+    bags: list[str] = field(default_factory=list)
+    plans: list[PlanRecord] = field(default_factory=list)
+    legs: list[LegRecord] = field(default_factory=list)
+    guesses: dict[str, PathArrays] = field(default_factory=dict)  # key: bag|goal_id
+    results: dict[str, PathArrays] = field(default_factory=dict)
+    truth: dict[str, PathArrays] = field(default_factory=dict)  # key: bag
+    events: list[tuple[float, str, dict]] = field(default_factory=list)
+    topic_counts: dict[str, int] = field(default_factory=dict)
+
+    def labelled_plans(self) -> list[PlanRecord]:
+        return [p for p in self.plans if p.trajectory]
+
+
+def _path_arrays(msg, stamp0: float | None = None) -> PathArrays:
+    poses = msg.poses
+    t = np.array([_stamp(p.header) for p in poses]) if poses else np.zeros(0)
+    pos = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in poses]).reshape(-1, 3)
+    quat = np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w]
+                     for p in poses]).reshape(-1, 4)
+    if stamp0 is not None and t.size:
+        t = t - stamp0
+    return PathArrays(t, pos, quat)
+
+
+def _trajectory_arrays(msg) -> PathArrays:
+    pts = msg.points
+    t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in pts])
+    pos = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y, p.transforms[0].translation.z]
+                    for p in pts]).reshape(-1, 3)
+    quat = np.array([[p.transforms[0].rotation.x, p.transforms[0].rotation.y, p.transforms[0].rotation.z,
+                      p.transforms[0].rotation.w] for p in pts]).reshape(-1, 4)
+    return PathArrays(t, pos, quat)
+
+
+def read_bags(paths: list[str | Path]) -> FlightLog:
+    """All mission-relevant content of the bags, in bag-time order per bag."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    log = FlightLog()
+    store = get_typestore(Stores.ROS2_KILTED)
+    for raw in paths:
+        path = Path(raw)
+        if not path.exists():
+            raise BagError(path, "no such bag")
+        count = 0
+        truth_t, truth_p, truth_q = [], [], []
+        open_legs: dict[tuple[str, str, int], LegRecord] = {}
+        current: LegRecord | None = None
+        try:
+            with AnyReader([path], default_typestore=store) as reader:
+                wanted = {PLAN_STATUS, PLAN_GUESS, PLAN_RESULT, TRUTH, MISSION, MOTION_RESULT}
+                conns = [c for c in reader.connections if c.topic in wanted]
+                for c in reader.connections:
+                    log.topic_counts[c.topic] = log.topic_counts.get(c.topic, 0) + c.msgcount
+                for conn, stamp_ns, data in reader.messages(connections=conns):
+                    msg = reader.deserialize(data, conn.msgtype)
+                    count += 1
+                    t = stamp_ns * 1e-9
+                    key = str(path)
+                    if conn.topic == MISSION:
+                        vals = _values(msg)
+                        log.events.append((t, str(vals.get("event", "")), vals))
+                        event = vals.get("event")
+                        if event == "leg_start":
+                            current = LegRecord(key, str(vals.get("trajectory", "")), str(vals.get("category", "")),
+                                                str(vals.get("mode", "")), int(vals.get("leg", -1)), t)
+                            open_legs[(current.trajectory, current.mode, current.leg)] = current
+                            log.legs.append(current)
+                        elif event in ("leg_end", "abort") and current is not None:
+                            current.end_s = t
+                            current.values.update(vals)
+                            if isinstance(vals.get("motion_response"), int):
+                                current.motion_response = int(vals["motion_response"])
+                            if event == "abort":
+                                current.aborted = True
+                                current.reason = str(vals.get("reason", msg.message))
+                            if event == "leg_end":
+                                current = None
+                    elif conn.topic == PLAN_STATUS:
+                        vals = _values(msg)
+                        rec = PlanRecord(t, key, str(vals.get("goal_id", "")), int(vals.get("response", 0)),
+                                         msg.message, vals)
+                        if current is not None:
+                            rec.trajectory, rec.category, rec.mode, rec.leg = (current.trajectory, current.category,
+                                                                               current.mode, current.leg)
+                        log.plans.append(rec)
+                    elif conn.topic == PLAN_GUESS:
+                        arr = _path_arrays(msg)
+                        if arr.t.size:
+                            arr.t = arr.t - arr.t[0]
+                        log.guesses[f"{key}|{_goal_key(msg.header)}"] = arr
+                    elif conn.topic == PLAN_RESULT:
+                        log.results[f"{key}|{_goal_key(msg.header)}"] = _trajectory_arrays(msg)
+                    elif conn.topic == TRUTH:
+                        p, q = msg.pose.position, msg.pose.orientation
+                        truth_t.append(t)
+                        truth_p.append([p.x, p.y, p.z])
+                        truth_q.append([q.x, q.y, q.z, q.w])
+        except BagError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any reader failure becomes a clear, file-named error
+            raise BagError(path, f"corrupt or truncated bag: {type(exc).__name__}: {exc}", count) from None
+        log.bags.append(str(path))
+        if truth_t:
+            log.truth[str(path)] = PathArrays(np.array(truth_t), np.array(truth_p), np.array(truth_q))
+    return log
+
+
+def _goal_key(header) -> str:
+    """Goal ids are the request stamp: ``sec.nanosec`` with nine digits, as the node prints them."""
+    return f"{header.stamp.sec}.{header.stamp.nanosec:09d}"
