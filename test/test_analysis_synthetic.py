@@ -17,7 +17,7 @@ T = STORE.types
 
 
 def _time(t):
-    return T["builtin_interfaces/msg/Time"](sec=int(t), nanosec=int(round((t - int(t)) * 1e9)))
+    return T["builtin_interfaces/msg/Time"](sec=int(t), nanosec=round((t - int(t)) * 1e9))
 
 
 def _header(t, frame="world"):

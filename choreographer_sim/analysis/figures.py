@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from choreographer_sim.analysis.flightlog import FlightLog, PathArrays  # noqa: E402
-from choreographer_sim.analysis.tables import CATEGORIES, Cell, mean_ci  # noqa: E402
+from choreographer_sim.analysis.flightlog import PathArrays
+from choreographer_sim.analysis.tables import CATEGORIES, Cell, mean_ci
 
 COLD, WARM, OPTIMAL, FLOWN = "#4C72B0", "#DD8452", "#55A868", "#555555"
 

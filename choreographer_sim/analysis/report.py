@@ -12,7 +12,7 @@ import numpy as np
 
 from choreographer_sim.analysis import figures
 from choreographer_sim.analysis.flightlog import FlightLog, PathArrays, read_bags
-from choreographer_sim.analysis.tables import CATEGORIES, mean_ci, pairs, table_markdown, table_one, write_table
+from choreographer_sim.analysis.tables import CATEGORIES, mean_ci, pairs, table_one, write_table
 
 
 def _slice(arr: PathArrays, t0: float, t1: float) -> PathArrays:
@@ -57,7 +57,7 @@ def analyze(bags: list[str | Path], out_dir: str | Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     log = read_bags(list(bags))
     cells = table_one(log)
-    md, csv_path = write_table(cells, out)
+    md, _ = write_table(cells, out)
     paired = pairs(log)
     fig_it = figures.iterations_figure(cells, out / "iterations.png")
     fig_pair = figures.paired_figure(paired, out / "paired.png")
