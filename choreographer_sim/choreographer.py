@@ -475,7 +475,8 @@ class ChoreographerNode(Node):
                 code = int(values.get("response", ""))
             except ValueError:
                 code = int(PlanResponse.NO_PATH_EXISTS)
-            for key in ("scp_iterations", "qp_iterations", "solve_time_s", "initial_guess", "cost", "num_knots"):
+            for key in ("scp_iterations", "qp_iterations", "solve_time_s", "initial_guess", "cost", "num_knots",
+                        "horizon_s", "keep_out_zones"):
                 if key in values:
                     m.values[f"plan_{key}"] = values[key]
             m.values["plan_response"] = code

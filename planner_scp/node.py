@@ -172,6 +172,12 @@ class PlannerNode(Node):
             self._frame_id = load_environment(self._settings.environment).frame_id
 
     @property
+    def zones(self) -> Zones:
+        """The keep-in / keep-out zones the next goal will be planned with."""
+        with self._lock:
+            return self._zones
+
+    @property
     def settings(self) -> PlannerSettings:
         """The parameters the next goal will be planned with."""
         with self._lock:

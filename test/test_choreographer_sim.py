@@ -1,0 +1,150 @@
+"""The one-process system over real rclpy: choreographer + planner_scp + trapezoidal + simulator + recorder.
+
+Covers: a closed-loop MOVE reaches its goal within tolerance and its bag opens with rosbags and
+holds the expected topics and counts; the plan deadline fires as PLAN_FAILED (no hang) and the
+planner goal is cancelled; validation rejects a trapezoidal segment through a keep-out (the robot
+does not move) while the SCP planner plans around it; motion-goal errors get their Motion codes.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from rclpy.parameter import Parameter
+from ros_helpers import hard_timeout, wait_for
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from choreographer_sim.codes import MotionResponse
+from choreographer_sim.system import SimSystem, to_parameters
+from planner_scp.quaternion import angle_between
+from planner_scp.ros_env import reserve_domain_id
+
+START = (10.9, -7.0, 4.9)
+GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
+FAST_SIM = {"real_time_factor": 10.0, "telemetry_rate_hz": 10.0}
+
+
+def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path):
+    with hard_timeout(120), reserve_domain_id() as lease:
+        with SimSystem(domain_id=lease.domain_id, bag_root=tmp_path, run_id="move_test",
+                       planner_params={"num_knots": 30}, simulator_params=FAST_SIM) as system:
+            system.wait_ready()
+            code, message, values = system.move([GOAL], timeout_s=60)
+            assert code == MotionResponse.SUCCESS, (message, values)
+            x = system.simulator.truth()
+            assert np.linalg.norm(x[0:3] - np.asarray(GOAL[0])) < 0.02  # planner goal tolerance 0.01 + tracking
+            assert float(angle_between(x[6:10], np.asarray(GOAL[1]))) < 0.02
+            assert np.linalg.norm(x[3:6]) < 1e-3  # at rest
+            assert float(values["final_error_position"]) < 0.1  # Astrobee's tolerance_pos_endpoint
+            assert values["planner"] == "scp" and values["plan_response_name"] == "SUCCESS"
+            assert "desired_vel=0.2" in values["pushed_parameters"] and "max_time=10.0" in values["pushed_parameters"]
+            duration = float(values["segment_duration_s"])
+            code2, message2, _ = system.move([GOAL], timeout_s=30)
+            assert code2 == MotionResponse.ALREADY_THERE, message2
+            bag = system.bag_path
+        assert bag == tmp_path / "move_test"
+    assert (bag / "move_test_0.mcap").is_file()
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["storage_identifier"] == "mcap" and meta["custom_data"]["complete"] == "true"
+    store = get_typestore(Stores.ROS2_KILTED)
+    for entry in meta["topics_with_message_count"]:
+        tm = entry["topic_metadata"]
+        assert tm["type_description_hash"] == store.hash_rihs01(tm["type"]), tm["name"]
+        assert tm["offered_qos_profiles"], tm["name"]
+
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts["/mob/motion/goal"] == 2 and counts["/mob/motion/result"] == 2
+        for leaf in ("goal", "status", "result", "initial_guess"):
+            assert counts[f"/mob/planner_scp/plan/{leaf}"] == 1, leaf
+        assert counts["/mob/planner_scp/plan/feedback"] >= 1
+        assert counts["/mob/planner/register"] >= 2  # scp and trapezoidal (latched)
+        assert counts["/mob/state"] >= 4  # IDLE, PLANNING, CONTROLLING, STOPPED
+        assert counts["/mob/choreographer/segment"] == 1 and counts["/gnc/ctl/segment"] == 1
+        assert counts["/mob/mapper/zones"] == 1
+        for topic in ("/loc/pose", "/loc/truth/pose", "/loc/twist", "/gnc/ekf", "/gnc/ctl/command"):
+            assert counts[topic] >= 10 * duration * 0.9, (topic, counts[topic])  # 10 Hz of sim time
+        assert counts["/rosout"] >= 3 and counts["/parameter_events"] >= 5 and counts["/clock"] > 0
+        results, pushed, states = [], set(), []
+        for conn, _t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/mob/motion/result":
+                results.append({kv.key: kv.value for kv in msg.values})
+            elif conn.topic == "/parameter_events" and msg.node == "/planner_scp":
+                pushed |= {p.name for p in msg.changed_parameters}
+            elif conn.topic == "/mob/state":
+                states.append(msg.message)
+        assert [r["response_name"] for r in results] == ["SUCCESS", "ALREADY_THERE"]
+        assert {"desired_vel", "desired_accel", "desired_omega", "desired_alpha", "max_time"} <= pushed
+        assert states[:4] == ["IDLE", "PLANNING", "CONTROLLING", "STOPPED"]
+
+
+def test_plan_deadline_fires_as_plan_failed_not_a_hang():
+    with hard_timeout(90), reserve_domain_id() as lease:
+        chor = {"timeout_plan_deadline": 0.3, "plan_num_knots": 300}
+        with SimSystem(domain_id=lease.domain_id, record=False, choreographer_params=chor,
+                       simulator_params=FAST_SIM) as system:
+            system.wait_ready()
+            t0 = time.monotonic()
+            code, message, _ = system.move([((11.4, -6.0, 5.2), (0.0, 0.0, 0.0, 1.0))], timeout_s=20)
+            elapsed = time.monotonic() - t0
+            assert code == MotionResponse.PLAN_FAILED, message
+            assert "plan deadline of 0.3 s exceeded" in message
+            assert elapsed < 5.0
+            wait_for(lambda: not system.planner.busy, 20.0, "the planner to drop the cancelled goal")
+            # the choreographer is back in a waiting state and plans again once the deadline allows it
+            results = system.choreographer.set_parameters(
+                to_parameters({"timeout_plan_deadline": 10.0, "plan_num_knots": 30}, {"timeout_plan_deadline": "double"}))
+            assert all(r.successful for r in results)
+            code2, message2, _ = system.move([GOAL], timeout_s=60)
+            assert code2 == MotionResponse.SUCCESS, message2
+
+
+def test_validation_rejects_a_segment_through_a_keep_out_and_scp_avoids_it():
+    goal = ((10.9, -5.8, 4.9), (0.0, 0.0, 0.0, 1.0))
+    box = [10.75, -6.5, 4.75, 11.05, -6.3, 5.05]  # straight across the line from START to goal
+    chor = {"planner": "trapezoidal", "keepout_boxes": box}
+    sim = {"real_time_factor": 20.0, "telemetry_rate_hz": 5.0}
+    with (hard_timeout(120), reserve_domain_id() as lease,
+          SimSystem(domain_id=lease.domain_id, record=False, planner_params={"num_knots": 30},
+                    choreographer_params=chor, simulator_params=sim) as system):
+            system.wait_ready()
+            wait_for(lambda: len(system.planner.zones.keep_out) == 1, 5.0, "the planner to receive the zones")
+            code, message, values = system.move([goal], timeout_s=30)
+            assert code == MotionResponse.VIOLATES_KEEP_OUT, message
+            assert "keep-out zone 'keepout_0' violated" in message and values["planner"] == "trapezoidal"
+            assert np.linalg.norm(system.simulator.truth()[0:3] - np.asarray(START)) < 1e-3  # never moved
+            assert system.choreographer.set_parameters([Parameter("planner", value="scp")])[0].successful
+            code2, message2, values2 = system.move([goal], timeout_s=90)
+            assert code2 == MotionResponse.SUCCESS, (message2, values2)
+            assert values2["planner"] == "scp" and values2["plan_keep_out_zones"] == "1"
+            assert "segment valid" in values2["validation"]
+            assert np.linalg.norm(system.simulator.truth()[0:3] - np.asarray(goal[0])) < 0.03
+
+
+def test_motion_goal_errors_get_their_codes():
+    with (hard_timeout(90), reserve_domain_id() as lease,
+          SimSystem(domain_id=lease.domain_id, record=False, planner_params={"num_knots": 30},
+                    simulator_params=FAST_SIM) as system):
+            system.wait_ready()
+            c = system.client
+            assert c.wait_result(c.send_move([]), 10)[0] == MotionResponse.UNEXPECTED_EMPTY_STATES
+            code, message, _ = c.wait_result(c.send_move([GOAL], frame_id="body"), 10)
+            assert code == MotionResponse.INVALID_REFERENCE_FRAME and "'body'" in message
+            code, message, _ = c.wait_result(c.send_move([((np.nan, -6.8, 5.0), (0.0, 0.0, 0.0, 1.0))]), 20)
+            assert code == MotionResponse.PLAN_FAILED and "BAD_ARGUMENTS" in message and "not finite" in message
+            code, message, _ = c.wait_result(c.send_move([((11.2, -6.8, 5.0), (0.0, 0.0, 0.7, 0.7))]), 20)
+            assert code == MotionResponse.PLAN_FAILED and "unit quaternion" in message
+            # a second goal while the first one flies is refused; then cancel the first one
+            first = c.send_move([GOAL])
+            wait_for(lambda: system.choreographer.state.name == "CONTROLLING", 30, "the first goal to fly")
+            code, message, _ = c.wait_result(c.send_move([GOAL]), 10)
+            assert code == MotionResponse.NOT_IN_WAITING_MODE and "CONTROLLING" in message
+            c.cancel(first)
+            assert c.wait_result(first, 10)[0] == MotionResponse.CANCELLED
+            assert system.choreographer.state.name == "STOPPED"

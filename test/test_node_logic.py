@@ -1,0 +1,173 @@
+"""The planner node's ROS-free rules: parameters, goal checks, problem building, segments, conversions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from planner_scp import node_logic as nl
+from planner_scp.gusto import plan
+from planner_scp.node_logic import GoalId, PlanRequest, PlanResponse, PoseIn, Zones
+from planner_scp.problem import Box, ProblemError, load_environment
+from planner_scp.resources import config_dir
+from planner_scp.result import PlanResult, PlanStatus
+from planner_scp.segment import Segment
+
+START = PoseIn((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
+GOAL = PoseIn((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
+
+
+def request(*poses: PoseIn, frame: str = "world") -> PlanRequest:
+    return PlanRequest(GoalId(1, 2), frame, tuple(poses))
+
+
+def test_code_defaults_equal_the_shipped_params_file():
+    data = yaml.safe_load((config_dir() / "planner_scp.yaml").read_text())
+    values = data["planner_scp"]["ros__parameters"]
+    assert set(values) == set(nl.PARAMETERS)
+    for name, spec in nl.PARAMETERS.items():
+        assert values[name] == spec.default, name
+        assert type(values[name]) is type(spec.default), f"{name}: write {spec.default!r} with its type"
+        assert nl.validate_parameter(name, spec.default) is None, name
+
+
+@pytest.mark.parametrize(("name", "value", "reason"), [
+    ("max_iterations", 0, "max_iterations must be an integer in [1, 1000], got 0"),
+    ("max_iterations", 2.0, "max_iterations must be a int"),
+    ("max_iterations", True, "must be a int"),
+    ("num_knots", 3, "[4, 2000] (or 0)"),
+    ("time_step_s", 0.0, "time_step_s must be in (0, 10]"),
+    ("desired_rate", 0.5, "desired_rate must be in [1, 62.5]"),
+    ("max_time", -1.0, "must be in [0, 3600]"),
+    ("initial_guess", "warm", "must be one of cold, nn, auto"),
+    ("environment", "moon", "cannot load environment 'moon'"),
+    ("model_path", "/no/such/model.pt", "does not exist"),
+    ("osqp_eps_abs", math.inf, "must be finite"),
+    ("clearance", "0.1", "clearance must be a double"),
+    ("no_such_parameter", 1, "unknown parameter"),
+])
+def test_bad_parameter_values_are_rejected_with_the_reason(name, value, reason):
+    got = nl.validate_parameter(name, value)
+    assert got is not None and reason in got, got
+
+
+def test_settings_snapshot_and_gusto_config():
+    s = nl.PlannerSettings.from_parameters({"max_iterations": 7, "osqp_eps_abs": 1e-4, "max_time": 2})
+    assert s.max_iterations == 7 and s.max_time == 2.0 and isinstance(s.max_time, float)
+    cfg = s.gusto_config()
+    assert cfg.max_iterations == 7 and cfg.osqp_eps_abs == 1e-4 and cfg.time_limit_s == 2.0
+    with pytest.raises(ProblemError, match="max_iterations"):
+        nl.PlannerSettings.from_parameters({"max_iterations": -3})
+
+
+@pytest.mark.parametrize(("req", "code", "text"), [
+    (request(), PlanResponse.NOT_ENOUGH_STATES, "at least 2 poses"),
+    (request(START), PlanResponse.NOT_ENOUGH_STATES, "got 1"),
+    (request(START, GOAL, frame="map"), PlanResponse.BAD_ARGUMENTS, "frame_id is 'map'"),
+    (request(START, PoseIn(GOAL.position, GOAL.orientation, "body")), PlanResponse.BAD_ARGUMENTS, "poses[1] frame_id"),
+    (request(START, PoseIn((11.0, math.nan, 5.0), GOAL.orientation)), PlanResponse.BAD_ARGUMENTS,
+     "poses[1].position is not finite"),
+    (request(PoseIn(START.position, (0.0, 0.0, math.inf, 1.0)), GOAL), PlanResponse.BAD_ARGUMENTS,
+     "poses[0].orientation is not finite"),
+    (request(START, PoseIn(GOAL.position, (0.0, 0.0, 0.0, 0.9))), PlanResponse.BAD_ARGUMENTS, "norm 0.9"),
+    (request(START, PoseIn(GOAL.position, (0.0, 0.0, 0.0, 0.0))), PlanResponse.BAD_ARGUMENTS, "unit quaternion"),
+])
+def test_malformed_requests(req, code, text):
+    rej = nl.check_request(req)
+    assert rej is not None and rej.code is code and text in rej.message, rej
+
+
+def test_well_formed_request_and_already_there():
+    assert nl.check_request(request(START, GOAL)) is None
+    assert nl.check_request(request(START, PoseIn(GOAL.position, GOAL.orientation, "world"))) is None
+    assert nl.already_there(request(START, PoseIn((10.9005, -7.0, 4.9), START.orientation)))
+    assert not nl.already_there(request(START, GOAL))
+
+
+def test_build_problem_follows_settings_and_zones():
+    s = nl.PlannerSettings.from_parameters({"num_knots": 0, "time_step_s": 0.5, "robot_radius": 0.2})
+    keep_in = (Box.from_corners([10.0, -8.0, 4.0], [12.0, -5.0, 6.0]), Box.from_corners([10.5, -9.0, 4.5], [11.5, -7.5, 5.5]))
+    keep_out = (Box.from_corners([10.95, -6.95, 4.3], [11.05, -6.85, 4.4]),)
+    p = nl.build_problem(request(START, GOAL), s, Zones(keep_in, keep_out))
+    assert p.num_knots == math.ceil(p.horizon_s / 0.5 - 1e-9) and p.robot_radius == 0.2
+    np.testing.assert_allclose(p.environment.keep_in.lo, [10.0, -9.0, 4.0])  # bounding box of the keep-ins
+    np.testing.assert_allclose(p.environment.keep_in.hi, [12.0, -5.0, 6.0])
+    assert len(p.obstacles) == 1
+    fixed = nl.PlannerSettings.from_parameters({"horizon_rule": "fixed", "horizon_s": 30.0, "num_knots": 40})
+    p2 = nl.build_problem(request(START, GOAL), fixed, Zones())
+    assert p2.horizon_s == 30.0 and p2.num_knots == 40 and p2.environment.keep_in == load_environment("iss").keep_in
+    with pytest.raises(ProblemError, match="time_step_s"):
+        nl.build_problem(request(START, GOAL), nl.PlannerSettings.from_parameters(
+            {"num_knots": 0, "time_step_s": 0.001}), Zones())
+    with pytest.raises(ProblemError, match="goal.position"):
+        nl.build_problem(request(START, PoseIn((30.0, -6.8, 5.0), GOAL.orientation)), s, Zones())
+
+
+def test_response_codes_never_report_a_failure_as_zero():
+    mapping = {PlanStatus.SOLVED: PlanResponse.SUCCESS, PlanStatus.INVALID_INPUT: PlanResponse.BAD_ARGUMENTS,
+               PlanStatus.CANCELLED: PlanResponse.CANCELLED, PlanStatus.FAILED: PlanResponse.NO_PATH_EXISTS,
+               PlanStatus.INFEASIBLE: PlanResponse.NO_PATH_EXISTS, PlanStatus.MAX_ITERATIONS: PlanResponse.NO_PATH_EXISTS}
+    for status, code in mapping.items():
+        got, message = nl.response_for(PlanResult(status=status, message="why"))
+        assert got is code and "why" in message
+    assert nl.level_for(PlanResponse.SUCCESS) == 0 and nl.level_for(PlanResponse.ALREADY_THERE) == 0
+    assert nl.level_for(PlanResponse.PREEMPTED) == 1 and nl.level_for(PlanResponse.CANCELLED) == 1
+    assert nl.level_for(PlanResponse.BAD_ARGUMENTS) == 2
+
+
+def test_cold_guess_passes_through_and_a_missing_learned_guess_falls_back(monkeypatch):
+    p = nl.build_problem(request(START, GOAL), nl.PlannerSettings.from_parameters({"num_knots": 20}), Zones())
+    assert nl.choose_initial_guess(p, "cold") == ("cold", "cold", "")
+    from planner_scp import guesses
+
+    def broken(problem):
+        raise FileNotFoundError("model.pt")
+
+    monkeypatch.setitem(guesses._PROVIDERS, "nn", broken)
+    guess, kind, note = nl.choose_initial_guess(p, "nn")
+    assert guess == "cold" and kind == "cold" and "FileNotFoundError" in note
+
+
+def test_segment_from_a_gusto_trajectory(iss_translation):
+    result = plan(iss_translation)
+    assert result.solved, result.message
+    robot = iss_translation.robot
+    seg = Segment.from_trajectory(result.trajectory, robot, min_rate_hz=1.0)
+    n = iss_translation.num_knots
+    assert len(seg) == n + 1 and np.allclose(seg.t, result.trajectory.t)
+    np.testing.assert_allclose(seg.accel[:-1], result.trajectory.u[:, :3] / robot.mass)
+    assert not np.any(seg.accel[-1]) and not np.any(seg.velocity[-1]) and not np.any(seg.omega[-1])
+    fine = Segment.from_trajectory(result.trajectory, robot, min_rate_hz=4.0)
+    assert np.max(np.diff(fine.t)) <= 0.25 + 1e-9 and len(fine) > len(seg)
+    # the subdivided setpoints lie on the same motion: knots are kept, positions agree in between
+    for k, tk in enumerate(result.trajectory.t):
+        j = int(np.argmin(np.abs(fine.t - tk)))
+        np.testing.assert_allclose(fine.position[j], result.trajectory.x[k, :3], atol=1e-9)
+    p, _, _, _ = seg.sample_many(fine.t)
+    assert np.max(np.linalg.norm(p - fine.position, axis=1)) < 1e-6
+    with pytest.raises(ValueError):
+        Segment.from_trajectory(result.trajectory, robot, min_rate_hz=0.0)
+
+
+def test_messages_round_trip():
+    from planner_scp import ros_convert as rc
+
+    seg = Segment(t=np.array([0.0, 0.5, 1.25]), position=np.random.default_rng(1).normal(size=(3, 3)),
+                  orientation=np.tile([0.0, 0.0, 0.0, 1.0], (3, 1)), velocity=np.ones((3, 3)),
+                  omega=np.full((3, 3), 0.1), accel=np.full((3, 3), 0.01), alpha=np.full((3, 3), 0.02))
+    back = rc.msg_to_segment(rc.segment_to_msg(seg, rc.ns_to_stamp(5_000_000_123)))
+    for name in ("t", "position", "orientation", "velocity", "omega", "accel", "alpha"):
+        np.testing.assert_allclose(getattr(back, name), getattr(seg, name), atol=1e-9, err_msg=name)
+    req = rc.path_to_request(rc.make_path([(START.position, START.orientation), (GOAL.position, GOAL.orientation)],
+                                          rc.ns_to_stamp(7_000_000_042), "world"))
+    assert str(req.goal_id) == "7.000000042" and req.frame_id == "world" and req.poses[1].position == GOAL.position
+    table = rc.ZoneTable()
+    zones = table.apply(rc.zones_to_markers([Box.from_corners([0, 0, 0], [1, 2, 3])],
+                                            [Box.from_corners([0.2, 0.2, 0.2], [0.4, 0.4, 0.4])], rc.ns_to_stamp(0)))
+    assert len(zones.keep_in) == 1 and len(zones.keep_out) == 1
+    np.testing.assert_allclose(zones.keep_in[0].hi, [1, 2, 3])
+    zones = table.apply(rc.zones_to_markers([Box.from_corners([0, 0, 0], [1, 1, 1])], [], rc.ns_to_stamp(0)))
+    assert len(zones.keep_out) == 0  # DELETEALL first: a new array replaces the old zones
