@@ -23,8 +23,8 @@ Model-accuracy ratio (GuSTO, Bonalli et al. 2019, eq. 5, on the discrete model):
 
 where ``psi_lin = psi(xr_k,ur_k) + Ad_k dx_k + Bd_k du_k`` with ``dx = x - xr``, ``du = u - ur``
 
-with ``P`` the keep-out penalty sum ``sum max(d_safe - sd, 0)`` (true and linearised), all in
-scaled units. The keep-out term counts only where the truth is *worse* than the model: the
+with ``P`` the keep-out penalty sum ``sum max(d_safe - sd, 0) / 0.1 m`` (true and linearised), the
+rest in scaled units. The keep-out term counts only where the truth is *worse* than the model: the
 linearisation of :mod:`planner_scp.collision` under-estimates the signed distance everywhere,
 so a candidate that turns out clearer of an obstacle than predicted is not an inaccurate
 model (rejecting it would shrink the trust region for nothing); for box keep-outs the term is
@@ -47,7 +47,7 @@ from planner_scp.dynamics import R, discretize
 from planner_scp.feasibility import check
 from planner_scp.guesses import resolve_guess
 from planner_scp.problem import PlanProblem, ProblemError
-from planner_scp.qp import ConvexSubproblem, Linearization, QPStatus
+from planner_scp.qp import KEEPOUT_SCALE, ConvexSubproblem, Linearization, QPStatus
 from planner_scp.result import IterationRecord, PlanResult, PlanStatus
 from planner_scp.trajectory import Trajectory
 
@@ -305,8 +305,8 @@ def _accuracy_ratio(problem: PlanProblem, lin: Linearization, x: np.ndarray, u: 
     pen_true = pen_lin = 0.0
     if problem.obstacles:
         sd_lin = lin.sd + np.einsum("koi,ki->ko", lin.sd_grad, x[1:, R] - lin.x_ref[1:, R])
-        pen_lin = float(np.sum(np.maximum(problem.safe_distance - sd_lin, 0.0))) / length
-        pen_true = float(np.sum(viol_true)) / length
+        pen_lin = float(np.sum(np.maximum(problem.safe_distance - sd_lin, 0.0))) / KEEPOUT_SCALE
+        pen_true = float(np.sum(viol_true)) / KEEPOUT_SCALE
     num = defect + omega * max(pen_true - pen_lin, 0.0)
     den = increment + cost / cost_scale + omega * pen_lin
     if den <= 1e-12:

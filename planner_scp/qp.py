@@ -13,7 +13,8 @@ Constraint blocks (rows of ``A``; ``l <= A z <= u``):
 * norms    ``||v||, ||w||, ||F||, ||M||``: the per-axis box plus the tangent plane of the norm ball
            at the reference, an outer polytope that is exact at convergence;
 * trust    ``|x_k - xr_k|_inf <= Delta + s_tr_k`` (penalised trust region, paper's olive term);
-* keep-out ``sd(r_ref) + n . (r - r_ref) + s_obs >= d_safe`` (penalised, paper's purple term);
+* keep-out ``sd(r_ref) + n . (r - r_ref) + KEEPOUT_SCALE s_obs >= d_safe`` (penalised, paper's
+           purple term, slack in units of KEEPOUT_SCALE = 0.1 m);
 * slacks   ``s >= 0``.
 
 Cost ``sum_k u_k^T R u_k dt / (F_max^2 T) + omega (sum s_tr + sum s_obs)``. The pattern is
@@ -35,6 +36,9 @@ from planner_scp.problem import PlanProblem
 from planner_scp.quaternion import conjugate, left_matrix
 
 INF = 1e30
+#: unit of the keep-out slack: the penalty is omega per KEEPOUT_SCALE metres of violation per knot,
+#: so that omega_0 already makes the exact penalty exact for clearances of centimetres
+KEEPOUT_SCALE = 0.1
 
 #: unit directions of the fixed part of the norm polytope (the cube); with the tangent row at the
 #: reference this is exact at convergence, and measured faster than adding the cube diagonals
@@ -135,7 +139,7 @@ class QPSolution:
     x: np.ndarray  # physical (N+1, 13)
     u: np.ndarray  # physical (N, 6)
     trust_slack: np.ndarray  # (N,), scaled units
-    obstacle_slack: np.ndarray  # (N, n_obs), scaled units (metres / length)
+    obstacle_slack: np.ndarray  # (N, n_obs), units of KEEPOUT_SCALE metres
     iterations: int
     osqp_time_s: float
     objective: float
@@ -371,7 +375,7 @@ class ConvexSubproblem:
             n = lin.sd_grad.reshape(-1, 3)
             obs_vals = self.vals[self.blocks["obs"]].reshape(-1, 4)
             obs_vals[:, :3] = n
-            obs_vals[:, 3] = 1.0
+            obs_vals[:, 3] = KEEPOUT_SCALE / sc.length
             self.vals[self.blocks["obs"]] = obs_vals.ravel()
             rref = np.repeat(lin.x_ref[1:, R], self.n_obs, axis=0)
             rhs = (self.problem.safe_distance - lin.sd.ravel() + np.sum(n * (rref - off[R]), axis=1)) / sc.length

@@ -46,16 +46,24 @@ def test_trust_region_rejection_raises_penalty_and_fails_past_omega_max(iss_rota
     assert res.status is PlanStatus.FAILED and "omega_max" in res.message
 
 
-def test_penalty_grows_while_keepout_is_violated_then_resets(iss_obstacle):
-    _, hist = _run(iss_obstacle, penalty_init=1.0, max_iterations=8)
+def test_penalty_grows_while_keepout_is_violated_and_fails_past_omega_max(iss):
+    # a wall across the whole module: no feasible path, so every accepted step violates the keep-out
+    pb = make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85],
+                      obstacles=[([10.0, -7.1, 4.1], [12.2, -6.9, 5.9])], num_knots=20)
+    res, hist = _run(pb, penalty_init=1.0, penalty_max=1e4)
+    accepted = [h for h in hist if h.accepted]
+    assert all(h.constraint_violation > 5e-3 for h in accepted)
+    assert [h.penalty for h in accepted] == [5.0 ** k for k in range(len(accepted))]
+    assert res.status is PlanStatus.FAILED and "omega_max" in res.message
+
+
+def test_penalty_resets_to_omega0_once_feasible(iss_obstacle):
+    res, hist = _run(iss_obstacle, penalty_init=1.0)
+    assert res.solved
     accepted = [h for h in hist if h.accepted]
     for prev, nxt in itertools.pairwise(accepted):
-        if prev.constraint_violation > 5e-3:
-            assert nxt.penalty == pytest.approx(prev.penalty * 5.0)
-        else:
-            assert nxt.penalty == 1.0
-    assert any(h.constraint_violation > 5e-3 for h in accepted)  # the straight line starts in the box
-    assert any(h.penalty > 1.0 for h in accepted) and any(h.constraint_violation <= 5e-3 for h in accepted)
+        expected = prev.penalty * 5.0 if prev.constraint_violation > 5e-3 else 1.0
+        assert nxt.penalty == pytest.approx(expected)
 
 
 def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle):
@@ -140,7 +148,7 @@ def test_stored_solution_regression(iss):
                       obstacles=[([10.7, -7.2, 4.6], [11.1, -6.8, 5.1])], num_knots=50)
     res = plan(pb)
     assert res.solved
-    stored_cost = 0.138232
+    stored_cost = 0.1386667
     assert res.cost == pytest.approx(stored_cost, rel=2e-3)
     mid = res.trajectory.x[25, :3]
     assert np.linalg.norm(mid[[0, 2]] - np.array([10.9, 4.85])) > 0.3  # it went around the box

@@ -1,0 +1,233 @@
+"""Mission files: the scripted test session (the paper's CONOPS), schema and validation.
+
+A mission is: undock (dock -> undock pose), move to HOME, then a list of trajectories, each a
+round trip HOME -> waypoints... -> HOME flown once per mode (cold, then warm), with virtual
+keep-out boxes and per-trajectory planner overrides. Everything is validated before anything
+flies: unknown keys, missing poses, non-finite numbers, non-unit quaternions, poses outside the
+keep-in zone or inside a virtual obstacle are :class:`MissionError` naming the field
+(e.g. ``trajectories[3].waypoints[0].orientation``).
+
+Schema (YAML)::
+
+    name: iss_conops                 # used in the bag's run id
+    environment: iss                 # iss | granite
+    description: free text
+    dock:   {position: [x,y,z], orientation: [qx,qy,qz,qw]}   # where the robot starts
+    undock: {position, orientation}  # first pose out of the dock
+    home:   {position, orientation}
+    modes: {cold: cold, warm: nn}    # initial guess used for each mode (warm may be nn | auto | geometric)
+    planner: scp                     # choreographer planner for the trajectories
+    fallback_planner: trapezoidal    # used to recover to HOME after an abort
+    defaults: {time_step_s: 0.5, max_iterations: 15, ...}     # planner parameters for every plan
+    abort: {on_localization_loss: true, on_tolerance_violation: true}
+    trajectories:
+      - id: T01
+        category: TransOnly          # TransOnly | Trans+RotOnly | Obs_Seen | Obs_OOD
+        waypoints: [{position, orientation}, ...]
+        obstacles: [{min: [..], max: [..]}]      # optional virtual keep-outs
+        overrides: {time_step_s: 0.4}            # optional, on top of defaults
+    faults:                          # optional injected faults (tests, rehearsals)
+      - {trajectory: T05, mode: warm, leg: 0, type: localization_loss, at_s: 3.0, duration_s: 20.0}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner_scp.problem import Box, Environment, ProblemError, State, load_environment
+
+CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
+MODES = ("cold", "warm")
+#: planner parameters a mission may set (names of the planner_scp node's parameters)
+PLANNER_PARAMETERS = {"time_step_s", "num_knots", "max_iterations", "osqp_max_iter", "osqp_eps_abs", "osqp_eps_rel",
+                      "convergence_tolerance", "max_time", "robot_radius", "clearance", "initial_guess", "model_path"}
+FAULT_TYPES = ("localization_loss",)
+
+
+class MissionError(ValueError):
+    def __init__(self, field_name: str, message: str):
+        self.field, self.reason = field_name, message
+        super().__init__(f"{field_name}: {message}")
+
+
+@dataclass(frozen=True)
+class Pose:
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    id: str
+    category: str
+    waypoints: tuple[Pose, ...]
+    obstacles: tuple[Box, ...] = ()
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+    def legs(self, home: Pose) -> list[tuple[Pose, Pose]]:
+        """The round trip HOME -> waypoints -> HOME as (from, to) legs."""
+        stops = [home, *self.waypoints, home]
+        return list(zip(stops[:-1], stops[1:]))
+
+
+@dataclass(frozen=True)
+class Fault:
+    trajectory: str
+    mode: str
+    leg: int
+    type: str
+    at_s: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class Mission:
+    name: str
+    environment: Environment
+    dock: Pose
+    undock: Pose
+    home: Pose
+    trajectories: tuple[Trajectory, ...]
+    modes: Mapping[str, str]
+    planner: str = "scp"
+    fallback_planner: str = "trapezoidal"
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    abort_on_localization_loss: bool = True
+    abort_on_tolerance_violation: bool = True
+    faults: tuple[Fault, ...] = ()
+    description: str = ""
+    source: str = ""
+
+    def fault_for(self, trajectory: str, mode: str, leg: int) -> Fault | None:
+        return next((f for f in self.faults if (f.trajectory, f.mode, f.leg) == (trajectory, mode, leg)), None)
+
+
+def _keys(data: Any, allowed: set[str], name: str, required: Sequence[str] = ()) -> Mapping[str, Any]:
+    if not isinstance(data, Mapping):
+        raise MissionError(name, f"expected a mapping, got {type(data).__name__}")
+    unknown = set(data) - allowed
+    if unknown:
+        raise MissionError(f"{name}.{min(unknown)}" if name else min(unknown),
+                           f"unknown key (known: {', '.join(sorted(allowed))})")
+    for key in required:
+        if key not in data:
+            raise MissionError(f"{name}.{key}" if name else key, "missing")
+    return data
+
+
+def _pose(data: Any, name: str, env: Environment, radius: float) -> Pose:
+    data = _keys(data, {"position", "orientation"}, name, ("position", "orientation"))
+    try:
+        state = State.parse(data, name)
+    except ProblemError as exc:
+        raise MissionError(exc.field, exc.reason) from None
+    if not env.keep_in.contains(state.position, margin=radius):
+        raise MissionError(f"{name}.position", f"{state.position.tolist()} is outside the keep-in zone of '{env.name}' "
+                           f"(shrunk by the robot radius {radius} m)")
+    if env.planar and abs(state.position[2] - env.plane_z) > 1e-3:
+        raise MissionError(f"{name}.position", f"planar environment: z must be {env.plane_z}")
+    return Pose(tuple(state.position.tolist()), tuple(state.orientation.tolist()))
+
+
+def _box(data: Any, name: str) -> Box:
+    data = _keys(data, {"min", "max"}, name, ("min", "max"))
+    try:
+        return Box.from_corners(data["min"], data["max"], name)
+    except ProblemError as exc:
+        raise MissionError(exc.field, exc.reason) from None
+
+
+def _params(data: Any, name: str) -> dict[str, Any]:
+    data = _keys(data or {}, PLANNER_PARAMETERS, name)
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise MissionError(f"{name}.{key}", "must be finite")
+        out[key] = value
+    return out
+
+
+def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
+    top = {"name", "environment", "description", "dock", "undock", "home", "modes", "planner", "fallback_planner",
+           "defaults", "abort", "trajectories", "faults"}
+    data = _keys(data, top, "", ("name", "home", "trajectories"))
+    try:
+        env = load_environment(str(data.get("environment", "iss")))
+    except ProblemError as exc:
+        raise MissionError("environment", exc.reason) from None
+    radius = env.robot.radius
+    home = _pose(data["home"], "home", env, radius)
+    dock = _pose(data["dock"], "dock", env, radius) if "dock" in data else home
+    undock = _pose(data["undock"], "undock", env, radius) if "undock" in data else dock
+    modes = dict(_keys(data.get("modes") or {"cold": "cold", "warm": "nn"}, set(MODES), "modes"))
+    for mode, guess in modes.items():
+        if guess not in ("cold", "nn", "auto", "geometric"):
+            raise MissionError(f"modes.{mode}", f"unknown initial guess '{guess}' (cold | nn | auto | geometric)")
+    abort = _keys(data.get("abort") or {}, {"on_localization_loss", "on_tolerance_violation"}, "abort")
+    trajs_d = data["trajectories"]
+    if not isinstance(trajs_d, Sequence) or isinstance(trajs_d, str) or not trajs_d:
+        raise MissionError("trajectories", "expected a non-empty list")
+    trajectories, ids = [], set()
+    for i, td in enumerate(trajs_d):
+        name = f"trajectories[{i}]"
+        td = _keys(td, {"id", "category", "waypoints", "obstacles", "overrides", "description"}, name,
+                   ("id", "category", "waypoints"))
+        tid = str(td["id"])
+        if tid in ids:
+            raise MissionError(f"{name}.id", f"duplicate trajectory id '{tid}'")
+        ids.add(tid)
+        if td["category"] not in CATEGORIES:
+            raise MissionError(f"{name}.category", f"unknown category '{td['category']}' (known: {', '.join(CATEGORIES)})")
+        wps = td["waypoints"]
+        if not isinstance(wps, Sequence) or isinstance(wps, str) or not wps:
+            raise MissionError(f"{name}.waypoints", "expected a non-empty list of poses")
+        waypoints = tuple(_pose(w, f"{name}.waypoints[{j}]", env, radius) for j, w in enumerate(wps))
+        obstacles = tuple(_box(b, f"{name}.obstacles[{j}]") for j, b in enumerate(td.get("obstacles") or []))
+        clearance = radius + 0.05
+        for j, box in enumerate(obstacles):
+            for label, pose in [("home", home), *[(f"{name}.waypoints[{k}]", w) for k, w in enumerate(waypoints)]]:
+                sd = float(box.signed_distance(np.asarray(pose.position))[0])
+                if sd < clearance:
+                    raise MissionError(f"{label}.position" if label != "home" else f"{name}.obstacles[{j}]",
+                                       f"within {clearance:.2f} m of {name}.obstacles[{j}] (signed distance {sd:.3f} m)")
+        trajectories.append(Trajectory(tid, str(td["category"]), waypoints, obstacles,
+                                       _params(td.get("overrides"), f"{name}.overrides")))
+    faults = []
+    for i, fd in enumerate(data.get("faults") or []):
+        name = f"faults[{i}]"
+        fd = _keys(fd, {"trajectory", "mode", "leg", "type", "at_s", "duration_s"}, name, ("trajectory", "type"))
+        if str(fd["trajectory"]) not in ids:
+            raise MissionError(f"{name}.trajectory", f"no trajectory '{fd['trajectory']}'")
+        if fd["type"] not in FAULT_TYPES:
+            raise MissionError(f"{name}.type", f"unknown fault type (known: {', '.join(FAULT_TYPES)})")
+        mode = fd.get("mode", "warm")
+        if mode not in MODES:
+            raise MissionError(f"{name}.mode", "cold | warm")
+        faults.append(Fault(str(fd["trajectory"]), mode, int(fd.get("leg", 0)), fd["type"], float(fd.get("at_s", 2.0)),
+                            float(fd.get("duration_s", 30.0))))
+    return Mission(name=str(data["name"]), environment=env, dock=dock, undock=undock, home=home,
+                   trajectories=tuple(trajectories), modes=modes, planner=str(data.get("planner", "scp")),
+                   fallback_planner=str(data.get("fallback_planner", "trapezoidal")),
+                   defaults=_params(data.get("defaults"), "defaults"),
+                   abort_on_localization_loss=bool(abort.get("on_localization_loss", True)),
+                   abort_on_tolerance_violation=bool(abort.get("on_tolerance_violation", True)),
+                   faults=tuple(faults), description=str(data.get("description", "")), source=source)
+
+
+def load_mission(path: str | Path) -> Mission:
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise MissionError("mission", f"cannot read {path}: {exc.strerror}") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise MissionError("mission", f"{path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+    return mission_from_dict(data, source=str(path))
