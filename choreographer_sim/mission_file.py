@@ -32,6 +32,7 @@ Schema (YAML)::
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -73,7 +74,7 @@ class Trajectory:
     def legs(self, home: Pose) -> list[tuple[Pose, Pose]]:
         """The round trip HOME -> waypoints -> HOME as (from, to) legs."""
         stops = [home, *self.waypoints, home]
-        return list(zip(stops[:-1], stops[1:]))
+        return list(itertools.pairwise(stops))
 
 
 @dataclass(frozen=True)
