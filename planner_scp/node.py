@@ -27,7 +27,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -298,9 +298,11 @@ class PlannerNode(Node):
         if code is PlanResponse.SUCCESS and result.trajectory is not None:
             segment = Segment.from_trajectory(result.trajectory, problem.robot, settings.desired_rate)
         guess_traj = result.initial_trajectory
-        self._finish(job, code, message, segment=segment,
-                     guess=rc.states_to_path(guess_traj.x, guess_traj.t, rc.goal_stamp(request.goal_id), env.frame_id)
-                     if guess_traj is not None else None)
+        guess_msg = None
+        if guess_traj is not None:
+            def guess_msg() -> Path:
+                return rc.states_to_path(guess_traj.x, guess_traj.t, rc.goal_stamp(request.goal_id), env.frame_id)
+        self._finish(job, code, message, segment=segment, guess=guess_msg)
 
     def _on_iteration(self, job: _Job, rec: IterationRecord) -> None:
         job.scp_iteration = rec.iteration
@@ -312,20 +314,21 @@ class PlannerNode(Node):
             self._publish_feedback(job)
 
     def _finish(self, job: _Job, code: PlanResponse, message: str, segment: Segment | None = None,
-                guess: Path | None = None) -> None:
-        """Publish initial guess, result and then status, unless the goal was preempted/cancelled meanwhile."""
+                guess: Callable[[], Path] | None = None) -> None:
+        """Publish result, status and then the initial guess, unless the goal was preempted/cancelled meanwhile."""
         with self._lock:
             if not self._claim(job):
                 return
         stamp = rc.goal_stamp(job.request.goal_id)
         with self._pub_lock:
-            if guess is not None:
-                self._pub_guess.publish(guess)
             if segment is not None:
                 self._pub_result.publish(rc.segment_to_msg(segment, stamp, self._frame_id))
                 job.values["segment_points"] = len(segment)
                 job.values["segment_duration_s"] = segment.duration
         self._publish_status(job, code, message)
+        if guess is not None:  # for analysis only: after the answer, off the latency path
+            with self._pub_lock:
+                self._pub_guess.publish(guess())
 
     # ------------------------------------------------------------------ topics out
 

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Pose, PoseStamped, Quaternion, Transform, Twist, Vector3
+from geometry_msgs.msg import Pose, PoseStamped, Transform, Twist, Vector3
 from nav_msgs.msg import Path
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
@@ -71,8 +71,7 @@ def goal_stamp(goal_id: GoalId) -> Time:
 
 def pose_msg(position: Sequence[float], orientation: Sequence[float]) -> Pose:
     p = Pose()
-    p.position.x, p.position.y, p.position.z = (float(v) for v in position)
-    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in orientation)
+    _set_pose(p, position, orientation)
     return p
 
 
@@ -97,20 +96,30 @@ def make_path(poses: Iterable[tuple[Sequence[float], Sequence[float]]], stamp: T
     msg = Path()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
+    out = []
     for i, (p, q) in enumerate(poses):
         ps = PoseStamped()
         ps.header.frame_id = frame_id
         ps.header.stamp = ns_to_stamp(times_ns[i]) if times_ns is not None else stamp
-        ps.pose = pose_msg(p, q)
-        msg.poses.append(ps)
+        _set_pose(ps.pose, p, q)
+        out.append(ps)
+    msg.poses = out
     return msg
+
+
+def _set_pose(pose: Pose, p: Sequence[float], q: Sequence[float]) -> None:
+    # attribute assignment on the default sub-messages is ~2x faster than keyword construction
+    pos, ori = pose.position, pose.orientation
+    pos.x, pos.y, pos.z = float(p[0]), float(p[1]), float(p[2])
+    ori.x, ori.y, ori.z, ori.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
 
 
 def states_to_path(x: np.ndarray, t: np.ndarray, stamp: Time, frame_id: str = "world") -> Path:
     """The poses of a state trajectory (N+1, 13), stamped ``stamp + t_k`` (the initial-guess topic)."""
     t0 = stamp_to_ns(stamp)
-    return make_path(((row[0:3], row[6:10]) for row in x), stamp, frame_id,
-                     [t0 + round(float(tk) * 1e9) for tk in t])
+    rows = np.asarray(x, dtype=float).tolist()
+    return make_path(((row[0:3], row[6:10]) for row in rows), stamp, frame_id,
+                     [t0 + round(tk * 1e9) for tk in np.asarray(t, dtype=float).tolist()])
 
 
 def segment_to_path(segment: Segment, stamp: Time, frame_id: str = "world", start_ns: int | None = None) -> Path:
@@ -133,15 +142,35 @@ def segment_to_msg(segment: Segment, stamp: Time, frame_id: str = "world") -> Mu
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.joint_names = [JOINT_NAME]
-    for k in range(len(segment)):
+    # plain Python floats and attribute assignment: message construction dominates the node's own cost
+    cols = [np.asarray(a, dtype=float).tolist() for a in (segment.position, segment.orientation, segment.velocity,
+                                                          segment.omega, segment.accel, segment.alpha)]
+    points = []
+    for k, tk in enumerate(np.asarray(segment.t, dtype=float).tolist()):
+        p, q, v, w, a, al = (c[k] for c in cols)
+        tr = Transform()
+        o = tr.translation
+        o.x, o.y, o.z = p
+        o = tr.rotation
+        o.x, o.y, o.z, o.w = q
+        vel = Twist()
+        o = vel.linear
+        o.x, o.y, o.z = v
+        o = vel.angular
+        o.x, o.y, o.z = w
+        acc = Twist()
+        o = acc.linear
+        o.x, o.y, o.z = a
+        o = acc.angular
+        o.x, o.y, o.z = al
         pt = MultiDOFJointTrajectoryPoint()
-        q = segment.orientation[k]
-        pt.transforms = [Transform(translation=_vec(segment.position[k]),
-                                   rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))]
-        pt.velocities = [Twist(linear=_vec(segment.velocity[k]), angular=_vec(segment.omega[k]))]
-        pt.accelerations = [Twist(linear=_vec(segment.accel[k]), angular=_vec(segment.alpha[k]))]
-        pt.time_from_start = seconds_to_duration(float(segment.t[k]))
-        msg.points.append(pt)
+        pt.transforms = [tr]
+        pt.velocities = [vel]
+        pt.accelerations = [acc]
+        ns = round(tk * 1e9)
+        pt.time_from_start.sec, pt.time_from_start.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        points.append(pt)
+    msg.points = points
     return msg
 
 
