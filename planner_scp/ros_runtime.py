@@ -14,6 +14,7 @@ the nodes (newest first) -> shut the context down. :meth:`close` does exactly th
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Sequence
 from typing import TypeVar
 
@@ -61,6 +62,12 @@ class RosRuntime:
         self._closed = True
         import rclpy
 
+        # Stop dispatching first and let in-flight callbacks end: rclpy's MultiThreadedExecutor.shutdown
+        # destroys its guard condition before joining its threads, so a callback still running would
+        # then fail in gc.trigger() ("cannot use Destroyable ...", printed as a never-retrieved error).
+        for node in self.nodes:
+            self.executor.remove_node(node)
+        time.sleep(0.1)
         self.executor.shutdown(timeout_sec=timeout_s)
         if self._thread is not None:
             self._thread.join(timeout_s)

@@ -1,9 +1,11 @@
 """The one-process system over real rclpy: choreographer + planner_scp + trapezoidal + simulator + recorder.
 
 Covers: a closed-loop MOVE reaches its goal within tolerance and its bag opens with rosbags and
-holds the expected topics and counts; the plan deadline fires as PLAN_FAILED (no hang) and the
-planner goal is cancelled; validation rejects a trapezoidal segment through a keep-out (the robot
-does not move) while the SCP planner plans around it; motion-goal errors get their Motion codes.
+holds the expected topics and counts; the plan deadline and the feedback watchdog fire as
+PLAN_FAILED (no hang) and cancel the planner goal; a rejected parameter push fails the plan with
+the planner's reason; validation rejects a trapezoidal segment through a keep-out (the robot does
+not move) while the SCP planner plans around it; tracking-tolerance violations end the motion or,
+with replanning, are recovered; motion-goal errors and a lost pose get their Motion codes.
 """
 
 from __future__ import annotations
@@ -13,15 +15,24 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ros_helpers import hard_timeout, wait_for
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from choreographer_sim.codes import MotionResponse
 from choreographer_sim.system import SimSystem, to_parameters
+from planner_scp import ros_convert as rc
+from planner_scp.node import LATCHED, REGISTER_TOPIC, RELIABLE, plan_topic
 from planner_scp.quaternion import angle_between
 from planner_scp.ros_env import reserve_domain_id
+from planner_scp.segment import Segment
 
 START = (10.9, -7.0, 4.9)
 GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
@@ -148,3 +159,108 @@ def test_motion_goal_errors_get_their_codes():
             c.cancel(first)
             assert c.wait_result(first, 10)[0] == MotionResponse.CANCELLED
             assert system.choreographer.state.name == "STOPPED"
+
+
+class FakePlanner(Node):
+    """Planner ``fake`` on the standard planner topics, for failure modes the real planners never show.
+
+    ``mode``: ``silent`` (never answers), ``jump`` (first answer: a segment whose setpoints jump
+    0.6 m, which the controller cannot track; later answers: hold the start pose).
+    ``reject``: a parameter name whose every set is refused.
+    """
+
+    def __init__(self, context, mode: str = "silent", reject: str = "") -> None:
+        super().__init__("planner_fake", context=context)
+        for name, default in (("desired_vel", 0.2), ("desired_accel", 0.0175), ("desired_omega", 0.1745),
+                              ("desired_alpha", 0.1745), ("desired_rate", 1.0), ("faceforward", False),
+                              ("max_time", 10.0)):
+            self.declare_parameter(name, default)
+        self.mode, self.reject = mode, reject
+        self.goals: list = []
+        self.cancels: list = []
+        self.add_on_set_parameters_callback(self._on_set)
+        self._status = self.create_publisher(DiagnosticStatus, plan_topic("fake", "status"), RELIABLE)
+        self._result = self.create_publisher(MultiDOFJointTrajectory, plan_topic("fake", "result"), RELIABLE)
+        self.create_subscription(PathMsg, plan_topic("fake", "goal"), self._on_goal, RELIABLE)
+        self.create_subscription(Header, plan_topic("fake", "cancel"), self.cancels.append, RELIABLE)
+        self._register = self.create_publisher(KeyValue, REGISTER_TOPIC, LATCHED)
+        self._register.publish(KeyValue(key="fake", value="fake planner for tests"))
+
+    def _on_set(self, params):
+        bad = [p.name for p in params if p.name == self.reject]
+        if bad:
+            return SetParametersResult(successful=False, reason=f"fake planner refuses {bad[0]}")
+        return SetParametersResult(successful=True)
+
+    def _on_goal(self, msg) -> None:
+        self.goals.append(msg)
+        if self.mode == "silent":
+            return
+        p0, q0 = rc.pose_arrays(msg.poses[0].pose)
+        t = np.arange(0.0, 10.01, 0.5)
+        pos = np.tile(p0, (t.size, 1))
+        if len(self.goals) == 1:
+            pos[1:, 0] += 0.6  # a step the controller lags behind for seconds
+        zeros = np.zeros((t.size, 3))
+        seg = Segment(t, pos, np.tile(q0, (t.size, 1)), zeros, zeros.copy(), zeros.copy(), zeros.copy())
+        self._result.publish(rc.segment_to_msg(seg, msg.header.stamp))
+        values = {"goal_id": str(rc.goal_id_of(msg.header.stamp)), "response": 1, "response_name": "SUCCESS"}
+        self._status.publish(rc.make_status("fake", 0, "fake segment", values))
+
+
+def _fake_system(lease, fake_mode: str, reject: str = "", **chor):
+    system = SimSystem(domain_id=lease.domain_id, record=False, with_planner=False,
+                       choreographer_params={"planner": "fake", **chor}, simulator_params=FAST_SIM)
+    fake = system.runtime.add(FakePlanner(system.runtime.context, fake_mode, reject))
+    system.wait_ready(planners=["fake"])
+    return system, fake
+
+
+def test_feedback_watchdog_fires_and_cancels_the_planner_goal():
+    with hard_timeout(60), reserve_domain_id() as lease:
+        system, fake = _fake_system(lease, "silent", timeout_plan_response=0.5)
+        with system:
+            t0 = time.monotonic()
+            code, message, _ = system.move([GOAL], timeout_s=20)
+            assert code == MotionResponse.PLAN_FAILED and "(watchdog)" in message, message
+            assert 0.4 < time.monotonic() - t0 < 3.0
+            wait_for(lambda: fake.cancels, 5.0, "the cancel of the planner goal")
+            assert fake.cancels[0].stamp == fake.goals[0].header.stamp
+
+
+def test_a_rejected_parameter_push_is_a_plan_failure_with_the_reason():
+    with hard_timeout(60), reserve_domain_id() as lease:
+        system, fake = _fake_system(lease, "silent", reject="desired_accel")
+        with system:
+            code, message, _ = system.move([GOAL], timeout_s=20)
+            assert code == MotionResponse.PLAN_FAILED, message
+            assert "planner 'fake' rejected desired_accel = 0.0175: fake planner refuses desired_accel" in message
+            assert not fake.goals  # no request is sent to a planner that refused its parameters
+
+
+def test_tracking_violation_without_and_with_replanning():
+    with hard_timeout(90), reserve_domain_id() as lease:
+        system, fake = _fake_system(lease, "jump", tolerance_max_time=0.2)
+        with system:
+            code, message, _ = system.move([GOAL], timeout_s=30)
+            assert code == MotionResponse.TOLERANCE_VIOLATION_POSITION, message
+            assert "position tracking error" in message
+            fake.goals.clear()
+            assert all(r.successful for r in system.choreographer.set_parameters(
+                [Parameter("enable_replanning", value=True), Parameter("replanning_wait", value=0.1)]))
+            code, message, values = system.move([GOAL], timeout_s=30)
+            assert code == MotionResponse.SUCCESS, (message, values)
+            assert values["replan_attempts"] == "1" and "position tracking error" in values["last_violation"]
+            assert len(fake.goals) == 2  # the plan and the replan from where the robot halted
+
+
+def test_lost_localization_means_no_pose():
+    with hard_timeout(60), reserve_domain_id() as lease:
+        lost = [10.7, -7.2, 4.7, 11.1, -6.8, 5.1]  # the start pose is inside
+        with SimSystem(domain_id=lease.domain_id, record=False, with_planner=False,
+                       choreographer_params={"planner": "trapezoidal"},
+                       simulator_params={**FAST_SIM, "lost_regions": lost}) as system:
+            wait_for(lambda: system.choreographer.planner_ready("trapezoidal") and system.client.connected(),
+                     20.0, "the trapezoidal planner")
+            code, message, _ = system.move([GOAL], timeout_s=20)
+            assert code == MotionResponse.CANNOT_QUERY_ROBOT_POSE and "no robot pose" in message
