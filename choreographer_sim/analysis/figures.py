@@ -81,7 +81,7 @@ def trajectory_figure(title: str, curves: dict[str, PathArrays], path: Path) -> 
             continue
         c, s = colours.get(name, "black"), styles.get(name, "-")
         ax_xy.plot(arr.position[:, 0], arr.position[:, 1], s, color=c, label=name)
-        t = arr.t - arr.t[0] if arr.t.size else arr.t
+        t = arr.t
         rpy = _yaw_pitch_roll(arr.orientation)
         for i in range(3):
             ax_p[i].plot(t, arr.position[:, i], s, color=c)

@@ -89,9 +89,10 @@ class LegRecord:
 
 @dataclass
 class PathArrays:
-    t: np.ndarray
+    t: np.ndarray  # bag time for recorded streams, time from start for planned ones
     position: np.ndarray
     orientation: np.ndarray
+    stamp: np.ndarray | None = None  # header stamps (simulation time) of recorded streams
 
 
 @dataclass
@@ -142,7 +143,7 @@ def read_bags(paths: list[str | Path]) -> FlightLog:
         if not path.exists():
             raise BagError(path, "no such bag")
         count = 0
-        truth_t, truth_p, truth_q = [], [], []
+        truth_t, truth_s, truth_p, truth_q = [], [], [], []
         open_legs: dict[tuple[str, str, int], LegRecord] = {}
         current: LegRecord | None = None
         try:
@@ -193,6 +194,7 @@ def read_bags(paths: list[str | Path]) -> FlightLog:
                     elif conn.topic == TRUTH:
                         p, q = msg.pose.position, msg.pose.orientation
                         truth_t.append(t)
+                        truth_s.append(_stamp(msg.header))
                         truth_p.append([p.x, p.y, p.z])
                         truth_q.append([q.x, q.y, q.z, q.w])
         except BagError:
@@ -201,7 +203,7 @@ def read_bags(paths: list[str | Path]) -> FlightLog:
             raise BagError(path, f"corrupt or truncated bag: {type(exc).__name__}: {exc}", count) from None
         log.bags.append(str(path))
         if truth_t:
-            log.truth[str(path)] = PathArrays(np.array(truth_t), np.array(truth_p), np.array(truth_q))
+            log.truth[str(path)] = PathArrays(np.array(truth_t), np.array(truth_p), np.array(truth_q), np.array(truth_s))
     return log
 
 

@@ -16,8 +16,31 @@ from choreographer_sim.analysis.tables import CATEGORIES, mean_ci, pairs, table_
 
 
 def _slice(arr: PathArrays, t0: float, t1: float) -> PathArrays:
+    """The samples recorded between bag times t0 and t1, timed by their (simulation) header stamps."""
     m = (arr.t >= t0) & (arr.t <= t1)
-    return PathArrays(arr.t[m], arr.position[m], arr.orientation[m])
+    t = arr.stamp[m] if arr.stamp is not None else arr.t[m]
+    return PathArrays(t, arr.position[m], arr.orientation[m])
+
+
+def _first_departure(arr: PathArrays, fraction: float = 0.02) -> float | None:
+    """Time at which a path first leaves its start by ``fraction`` of its largest excursion."""
+    if arr.position.shape[0] < 2:
+        return None
+    d = np.linalg.norm(arr.position - arr.position[0], axis=1)
+    if d.max() < 1e-6:
+        return None
+    return float(arr.t[np.argmax(d > fraction * d.max())])
+
+
+def align_flown(flown: PathArrays, planned: PathArrays) -> PathArrays:
+    """The flown path on the plan's clock: the robot hovers while the plan is computed, so both are
+    aligned at the moment each first departs from the start."""
+    tf, tp = _first_departure(flown), _first_departure(planned)
+    if tf is None or tp is None:
+        return flown
+    shift = tf - tp
+    keep = flown.t >= shift + planned.t[0] - 1.0
+    return PathArrays(flown.t[keep] - shift, flown.position[keep], flown.orientation[keep])
 
 
 def tracking(log: FlightLog) -> list[dict]:
@@ -84,7 +107,8 @@ def analyze(bags: list[str | Path], out_dir: str | Path) -> dict:
                               (best.bag, traj, best.mode, leg)), None)
             truth = log.truth.get(best.bag)
             if flown_leg is not None and truth is not None and math.isfinite(flown_leg.end_s):
-                curves["flown"] = _slice(truth, flown_leg.start_s, flown_leg.end_s)
+                flown = _slice(truth, flown_leg.start_s, flown_leg.end_s)
+                curves["flown"] = align_flown(flown, curves["optimal"]) if "optimal" in curves else flown
         if curves:
             safe = f"{traj}_leg{leg}".replace("/", "_").replace(" ", "_")
             traj_figs.append(figures.trajectory_figure(f"{traj} leg {leg}", curves, traj_dir / f"{safe}.png"))

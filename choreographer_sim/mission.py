@@ -1,0 +1,308 @@
+"""The mission runner: replay a scripted test session through the choreographer, into one bag.
+
+``planner-scp mission config/missions/iss_conops.yaml`` (also ``ros2 run planner_scp mission``):
+start the one-process system (recorder, planner_scp, trapezoidal planner, simulator,
+choreographer), undock and go HOME with the trapezoidal planner, then fly every trajectory of
+the mission file as a round trip from HOME, once per mode (cold, then warm), with the
+trajectory's virtual keep-out boxes and planner overrides pushed through the choreographer's
+``plan_*`` parameters (the paper's dynamic iteration/tolerance/discretisation parameters).
+
+Operational logic (the paper's): a leg is aborted when localization confidence is lost
+(``gnc/ekf`` covariance of a lost estimate) or when the choreographer reports a tracking
+tolerance violation; then the robot is stopped, recovered to HOME with the fallback planner,
+the trajectory is marked aborted and the session goes on with the next one. Every step is
+announced on ``/mission/event`` (DiagnosticStatus key/values: event, trajectory, category,
+mode, leg, ...) so that the post-flight analysis can label the plans from the bag alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from choreographer_sim.mission_file import Mission, MissionError, Pose, load_mission
+
+#: choreographer dynamic parameters for each mission planner parameter
+PUSHED = {"time_step_s": "plan_time_step_s", "num_knots": "plan_num_knots", "max_iterations": "plan_max_iterations",
+          "osqp_max_iter": "plan_osqp_max_iter", "osqp_eps_abs": "plan_osqp_eps_abs", "osqp_eps_rel": "plan_osqp_eps_rel",
+          "convergence_tolerance": "plan_convergence_tolerance", "initial_guess": "plan_initial_guess"}
+MOTION_SUCCESS = (1, 2)  # SUCCESS, ALREADY_THERE
+TOLERANCE_CODES = range(-26, -21)  # TOLERANCE_VIOLATION_*
+CANCELLED = -38
+MISSION_TOPICS = ("/mission/event", "/mob/planner_scp/plan/status", "/mob/planner_scp/plan/result",
+                  "/mob/planner_scp/plan/initial_guess")
+LOST_VARIANCE = 50.0  # gnc/ekf position variance of a lost estimate (the simulator reports 1e2)
+
+
+@dataclass
+class LegOutcome:
+    trajectory: str
+    category: str
+    mode: str
+    leg: int
+    response: int
+    message: str
+    aborted: bool = False
+    reason: str = ""
+    plan: dict[str, str] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+@dataclass
+class MissionSummary:
+    name: str
+    bag: str
+    legs: list[LegOutcome] = field(default_factory=list)
+    aborted_trajectories: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    @property
+    def succeeded(self) -> int:
+        return sum(1 for leg in self.legs if leg.response in MOTION_SUCCESS and not leg.aborted)
+
+    def line(self) -> str:
+        return (f"mission {self.name}: {self.succeeded}/{len(self.legs)} legs flown, "
+                f"{len(self.aborted_trajectories)} trajectories aborted "
+                f"({', '.join(self.aborted_trajectories) or 'none'}), {self.wall_s:.0f} s; bag {self.bag}")
+
+
+class _Telemetry:
+    """Mission-side subscriptions: planner status (for progress lines) and the EKF confidence."""
+
+    def __init__(self, node: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from nav_msgs.msg import Odometry
+
+        from planner_scp.node import RELIABLE
+
+        self.lock = threading.Lock()
+        self.last_status: dict[str, str] = {}
+        self.lost = False
+        node.create_subscription(DiagnosticStatus, "mob/planner_scp/plan/status", self._on_status, RELIABLE)
+        node.create_subscription(Odometry, "gnc/ekf", self._on_ekf, RELIABLE)
+
+    def _on_status(self, msg: Any) -> None:
+        with self.lock:
+            self.last_status = {kv.key: kv.value for kv in msg.values}
+
+    def _on_ekf(self, msg: Any) -> None:
+        with self.lock:
+            self.lost = msg.pose.covariance[0] >= LOST_VARIANCE
+
+
+class MissionRunner:
+    """Flies one :class:`Mission` on a :class:`choreographer_sim.system.SimSystem`."""
+
+    def __init__(self, mission: Mission, bag_root: str | Path = "bags", real_time_factor: float = 10.0,
+                 domain_id: int | None = None, out: Callable[[str], None] = print, leg_timeout_s: float = 600.0):
+        self.mission = mission
+        self.bag_root = Path(bag_root)
+        self.real_time_factor = real_time_factor
+        self.domain_id = domain_id
+        self.out = out
+        self.leg_timeout_s = leg_timeout_s
+
+    # ------------------------------------------------------------------ helpers
+    def _event(self, event: str, message: str = "", **values: Any) -> None:
+        from planner_scp import ros_convert as rc
+
+        msg = rc.make_status("mission", 0, message or event, {"event": event, **values}, "mission")
+        self._pub_event.publish(msg)
+
+    def _set(self, node: Any, values: dict[str, Any]) -> None:
+        from choreographer_sim.system import to_parameters
+
+        results = node.set_parameters(to_parameters(values))
+        bad = [f"{name}: {r.reason}" for name, r in zip(values, results) if not r.successful]
+        if bad:
+            raise MissionError("parameters", "; ".join(bad))
+
+    def _pushed(self, overrides: dict[str, Any], initial_guess: str) -> dict[str, Any]:
+        params = {**self.mission.defaults, **overrides, "initial_guess": initial_guess}
+        if "time_step_s" in params and "num_knots" not in params:
+            params["num_knots"] = 0  # N from the time step (the planner's rule: N = ceil(T / dt))
+        out: dict[str, Any] = {}
+        for key, value in params.items():
+            if key in PUSHED:
+                out[PUSHED[key]] = float(value) if PUSHED[key].endswith(("_s", "_abs", "_rel", "tolerance")) else value
+        return out
+
+    def _move(self, pose: Pose, label: str) -> tuple[int, str, dict[str, str]]:
+        client = self.system.client
+        goal = client.send_move([(pose.position, pose.orientation)])
+        return client.wait_result(goal, self.leg_timeout_s)
+
+    def _recover_home(self) -> tuple[int, str]:
+        """Stop, clear virtual zones and injected faults, fly HOME with the fallback planner."""
+        sim, chor = self.system.simulator, self.system.choreographer
+        self._set(sim, {"lost_regions": []})
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:  # relocalized: wait for a confident estimate
+            with self.telemetry.lock:
+                lost = self.telemetry.lost
+            if not lost:
+                break
+            time.sleep(0.05)
+        self._set(chor, {"planner": self.mission.fallback_planner, "keepout_boxes": []})
+        code, message, _ = self._move(self.mission.home, "recover")
+        self._set(chor, {"planner": self.mission.planner})
+        return code, message
+
+    # ------------------------------------------------------------------ the session
+    def run(self, only: Sequence[str] | None = None) -> MissionSummary:
+        from choreographer_sim.bag import new_run_id
+        from choreographer_sim.system import CORE_TOPICS, SimSystem
+        from planner_scp.node import RELIABLE
+
+        m = self.mission
+        t0 = time.monotonic()
+        env = m.environment.name
+        run_id = new_run_id(m.name)
+        sim_params = {"environment": env, "initial_position": list(m.dock.position),
+                      "initial_orientation": list(m.dock.orientation), "real_time_factor": self.real_time_factor}
+        chor_params = {"environment": env, "planner": m.fallback_planner, "timeout_plan_deadline": 60.0,
+                       "timeout_plan_response": 15.0}
+        with SimSystem(domain_id=self.domain_id, bag_root=self.bag_root, run_id=run_id,
+                       planner_params={"environment": env}, choreographer_params=chor_params,
+                       simulator_params=sim_params) as system:
+            self.system = system
+            from diagnostic_msgs.msg import DiagnosticStatus
+
+            self._pub_event = system.client.create_publisher(DiagnosticStatus, "/mission/event", RELIABLE)
+            self.telemetry = _Telemetry(system.client)
+            system.wait_ready(timeout_s=60.0, topics=(*CORE_TOPICS, *MISSION_TOPICS))
+            summary = MissionSummary(m.name, str(system.bag_path))
+            self._event("session_start", f"mission {m.name}", mission=m.name, environment=env,
+                        trajectories=len(m.trajectories))
+            self.out(f"mission {m.name}: {len(m.trajectories)} trajectories in '{env}', bag {system.bag_path}")
+            for label, pose in (("undock", m.undock), ("home", m.home)):
+                code, message, _ = self._move(pose, label)
+                self.out(f"  {label}: {code} {message}")
+                if code not in MOTION_SUCCESS:
+                    raise RuntimeError(f"{label} failed ({code}): {message}")
+            self._set(system.choreographer, {"planner": m.planner})
+            for traj in m.trajectories:
+                if only and traj.id not in only:
+                    continue
+                self._fly(traj, summary)
+            summary.wall_s = time.monotonic() - t0
+            self._event("session_end", summary.line(), legs=len(summary.legs), succeeded=summary.succeeded,
+                        aborted=len(summary.aborted_trajectories))
+            time.sleep(1.5)  # let the recorder flush the last messages
+        self.out(summary.line())
+        return summary
+
+    def _fly(self, traj, summary: MissionSummary) -> None:
+        m, system = self.mission, self.system
+        boxes = [v for b in traj.obstacles for v in (*b.lo.tolist(), *b.hi.tolist())]
+        aborted_any = False
+        for mode in ("cold", "warm"):
+            self._set(system.choreographer, {"keepout_boxes": boxes,
+                                             **self._pushed(dict(traj.overrides), m.modes[mode])})
+            for i, (_, goal) in enumerate(traj.legs(m.home)):
+                outcome = self._leg(traj, mode, i, goal)
+                summary.legs.append(outcome)
+                line = (f"  {traj.id:4s} {traj.category:13s} {mode:4s} leg {i + 1}/{len(traj.legs(m.home))}: "
+                        f"{outcome.response:4d} {outcome.message[:60]}")
+                if outcome.plan:
+                    p = outcome.plan
+                    line += (f" | plan {float(p.get('solve_time_s', 'nan')):.2f} s, {p.get('scp_iterations', '?')} SCP / "
+                             f"{p.get('qp_iterations', '?')} QP it, guess {p.get('initial_guess', '?')}")
+                self.out(line)
+                if outcome.aborted:
+                    aborted_any = True
+                    code, message = self._recover_home()
+                    self._event("fallback", f"recovered to HOME: {code} {message}", trajectory=traj.id, mode=mode,
+                                motion_response=code)
+                    self.out(f"  {traj.id} {mode}: ABORTED ({outcome.reason}); recovery to HOME: {code} {message}")
+                    break
+        self._set(system.choreographer, {"keepout_boxes": []})
+        if aborted_any:
+            summary.aborted_trajectories.append(traj.id)
+
+    def _leg(self, traj, mode: str, leg: int, goal: Pose) -> LegOutcome:
+        m, system = self.mission, self.system
+        labels = {"trajectory": traj.id, "category": traj.category, "mode": mode, "leg": leg}
+        self._event("leg_start", f"{traj.id} {mode} leg {leg}", **labels)
+        with self.telemetry.lock:
+            self.telemetry.last_status = {}
+        fault = m.fault_for(traj.id, mode, leg)
+        t_start = time.monotonic()
+        gid = system.client.send_move([(goal.position, goal.orientation)])
+        fault_on = False
+        aborted, reason = False, ""
+        code, message = -999, "no result"
+        while True:
+            try:
+                code, message, _ = system.client.wait_result(gid, timeout_s=0.1)
+                break
+            except TimeoutError:
+                pass
+            elapsed = time.monotonic() - t_start
+            if fault is not None and not fault_on and elapsed * self.real_time_factor >= fault.at_s:
+                self._inject_loss()
+                fault_on = True
+            with self.telemetry.lock:
+                lost = self.telemetry.lost
+            if lost and m.abort_on_localization_loss and not aborted:
+                aborted, reason = True, "localization confidence lost"
+                system.client.cancel(gid)
+            if elapsed > self.leg_timeout_s:
+                aborted, reason = True, f"no motion result within {self.leg_timeout_s:g} s"
+                system.client.cancel(gid)
+                break
+        if code in TOLERANCE_CODES and m.abort_on_tolerance_violation:
+            aborted, reason = True, f"tracking tolerance violated: {message}"
+        with self.telemetry.lock:
+            plan = dict(self.telemetry.last_status)
+        outcome = LegOutcome(traj.id, traj.category, mode, leg, code, message, aborted, reason, plan,
+                             time.monotonic() - t_start)
+        if aborted:
+            self._event("abort", reason, reason=reason, motion_response=code, **labels)
+        self._event("leg_end", message, motion_response=code, **labels)
+        return outcome
+
+    def _inject_loss(self) -> None:
+        """A lost-confidence region around the whole keep-in box: the next estimate is 'lost'."""
+        keep = self.mission.environment.keep_in
+        self._set(self.system.simulator, {"lost_regions": [*keep.lo.tolist(), *keep.hi.tolist()]})
+
+
+def run_mission_cli(args: argparse.Namespace) -> int:
+    try:
+        mission = load_mission(args.mission)
+    except MissionError as exc:
+        print(f"planner-scp mission: invalid mission file: {exc}", file=sys.stderr)
+        return 2
+    only = [s.strip() for s in args.only.split(",")] if args.only else None
+    runner = MissionRunner(mission, bag_root=args.bag_root or "bags")
+    summary = runner.run(only)
+    if args.report:
+        from choreographer_sim.analysis.report import analyze
+
+        analyze([summary.bag], args.report)
+        print(f"report: {args.report}/report.html")
+    return 0 if not summary.aborted_trajectories or mission.faults else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ros2 run planner_scp mission MISSION.yaml`` (ROS arguments after --ros-args are ignored)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--ros-args" in argv:
+        argv = argv[: argv.index("--ros-args")]
+    parser = argparse.ArgumentParser(prog="mission", description=__doc__.splitlines()[0])
+    parser.add_argument("mission")
+    parser.add_argument("--bag-root", default=None)
+    parser.add_argument("--only", default=None)
+    parser.add_argument("--report", default=None)
+    return run_mission_cli(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

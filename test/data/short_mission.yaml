@@ -1,0 +1,13 @@
+# A short ISS session for the tests: one trajectory of each kind that matters, small moves.
+name: short
+environment: iss
+dock: {position: [10.5, -9.25, 4.5], orientation: [0, 0, 0, 1]}
+home: {position: [10.9, -7.5, 4.9], orientation: [0, 0, 0, 1]}
+modes: {cold: cold, warm: nn}
+defaults: {time_step_s: 1.0, max_iterations: 12}
+trajectories:
+  - {id: S1, category: Trans+RotOnly, waypoints: [{position: [11.1, -7.0, 4.9], orientation: [0, 0, 0.3826834, 0.9238795]}]}
+  - id: S2
+    category: Obs_Seen
+    waypoints: [{position: [10.9, -6.6, 4.9], orientation: [0, 0, 0, 1]}]
+    obstacles: [{min: [10.8, -7.1, 4.8], max: [11.0, -7.0, 5.0]}]

@@ -1,0 +1,121 @@
+"""The scripted session end to end through real rclpy nodes (loopback DDS), its bag, and the analysis."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from choreographer_sim.analysis.report import analyze
+from choreographer_sim.mission import MissionRunner
+from choreographer_sim.mission_file import MissionError, load_mission, mission_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ROOT / "test" / "data" / "short_mission_fault.yaml"
+
+
+def _status_stats(bag: Path) -> dict[tuple[str, str], list[float]]:
+    """Independent of the analysis code: planner_scp statuses labelled by the mission legs, from rosbags."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out: dict[tuple[str, str], list[float]] = {}
+    label = None
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        conns = [c for c in reader.connections if c.topic in ("/mission/event", "/mob/planner_scp/plan/status")]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            kv = {v.key: v.value for v in msg.values}
+            if conn.topic == "/mission/event":
+                if kv["event"] == "leg_start":
+                    label = (kv["category"], kv["mode"])
+                elif kv["event"] == "leg_end":
+                    label = None
+            elif label is not None and kv.get("response") == "1":
+                out.setdefault(label, []).append(float(kv["qp_iterations"]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    root = tmp_path_factory.mktemp("mission")
+    lines: list[str] = []
+    summary = MissionRunner(load_mission(SHORT), bag_root=root / "bags", out=lines.append).run()
+    return summary, lines, root
+
+
+def test_short_session_flies_aborts_and_continues(flown):
+    summary, lines, _ = flown
+    assert Path(summary.bag, "metadata.yaml").is_file()
+    assert summary.aborted_trajectories == ["S1"]  # the injected localization loss on S1 warm
+    s2 = [leg for leg in summary.legs if leg.trajectory == "S2"]
+    assert len(s2) == 4 and all(leg.response == 1 and not leg.aborted for leg in s2)  # the session went on
+    aborted = [leg for leg in summary.legs if leg.aborted]
+    assert len(aborted) == 1 and "localization" in aborted[0].reason and aborted[0].mode == "warm"
+    assert any("ABORTED" in line and "recovery to HOME" in line for line in lines)
+    assert lines[-1].startswith("mission short_fault:")
+    assert any("cold leg 1/2" in line and "QP it" in line for line in lines)  # progress with plan figures
+
+
+def test_analysis_of_the_session_bag(flown, tmp_path):
+    summary, _, _ = flown
+    report = analyze([summary.bag], tmp_path / "report")
+    for name in ("table1.md", "iterations.png", "paired.png", "report.html"):
+        assert (tmp_path / "report" / name).stat().st_size > 1000 or name == "table1.md"
+    assert list((tmp_path / "report" / "trajectories").glob("*.png"))
+    stats = _status_stats(Path(summary.bag))
+    rows = {(r["category"], r["mode"]): r for r in csv.DictReader((tmp_path / "report" / "table1.csv").open())}
+    for key, values in stats.items():
+        assert int(rows[key]["n"]) == len(values)
+        assert float(rows[key]["mean_qp_iterations"]) == pytest.approx(np.mean(values))
+    assert int(rows[("Obs_Seen", "cold")]["n"]) == 2 and int(rows[("Obs_Seen", "warm")]["n"]) == 2
+    assert int(rows[("Trans+RotOnly", "cold")]["n"]) == 2 and int(rows[("Trans+RotOnly", "warm")]["n"]) == 0
+    assert report["aborted_legs"] == 1
+    counts = report["topic_counts"]
+    for topic in ("/loc/truth/pose", "/gnc/ekf", "/mob/motion/result", "/mission/event", "/rosout"):
+        assert counts.get(topic, 0) > 0, topic
+
+
+BASE = yaml.safe_load(SHORT.read_text())
+
+
+@pytest.mark.parametrize("mutate,field", [
+    (lambda d: d.update(colour="red"), "colour"),
+    (lambda d: d["trajectories"][0].pop("waypoints"), "trajectories[0].waypoints"),
+    (lambda d: d.pop("home"), "home"),
+    (lambda d: d["trajectories"][1]["waypoints"][0].update(orientation=[0, 0, 0, 0]),
+     "trajectories[1].waypoints[0].orientation"),
+    (lambda d: d["trajectories"][0]["waypoints"][0].update(position=[30, 0, 0]), "trajectories[0].waypoints[0].position"),
+    (lambda d: d["trajectories"][0].update(category="Flying"), "trajectories[0].category"),
+    (lambda d: d["trajectories"][0].update(overrides={"warp": 9}), "trajectories[0].overrides.warp"),
+    (lambda d: d["faults"][0].update(trajectory="nope"), "faults[0].trajectory"),
+])
+def test_bad_mission_is_rejected_with_the_field(mutate, field):
+    data = yaml.safe_load(SHORT.read_text())
+    mutate(data)
+    with pytest.raises(MissionError) as err:
+        mission_from_dict(data)
+    assert err.value.field == field
+
+
+def test_bad_mission_file_flies_nothing(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    data = yaml.safe_load(SHORT.read_text())
+    data["home"]["orientation"] = [0, 0, 0, 0]
+    bad.write_text(yaml.safe_dump(data))
+    proc = subprocess.run([sys.executable, "-m", "planner_scp.cli", "mission", str(bad), "--bag-root",
+                           str(tmp_path / "bags")], capture_output=True, text=True, timeout=120, check=False,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 2 and "home.orientation" in proc.stderr
+    assert not (tmp_path / "bags").exists()
+
+
+def test_shipped_missions_validate():
+    iss = load_mission(ROOT / "config" / "missions" / "iss_conops.yaml")
+    assert len(iss.trajectories) == 18
+    assert {t.category for t in iss.trajectories} == {"TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD"}
+    granite = load_mission(ROOT / "config" / "missions" / "granite_session.yaml")
+    assert granite.environment.planar
