@@ -17,7 +17,7 @@ $(STAMP): setup.py package.xml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/planner-scp mission config/missions/iss_conops.yaml
+	$(VENV)/bin/planner-scp mission config/missions/iss_conops.yaml --bag-root bags --report reports/iss_conops
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
