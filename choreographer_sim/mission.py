@@ -100,13 +100,16 @@ class MissionRunner:
     """Flies one :class:`Mission` on a :class:`choreographer_sim.system.SimSystem`."""
 
     def __init__(self, mission: Mission, bag_root: str | Path = "bags", real_time_factor: float = 10.0,
-                 domain_id: int | None = None, out: Callable[[str], None] = print, leg_timeout_s: float = 600.0):
+                 domain_id: int | None = None, out: Callable[[str], None] = print, leg_timeout_s: float = 600.0,
+                 quiet_nodes: bool = True):
         self.mission = mission
         self.bag_root = Path(bag_root)
         self.real_time_factor = real_time_factor
         self.domain_id = domain_id
         self.out = out
         self.leg_timeout_s = leg_timeout_s
+        # node logs still reach /rosout (and the bag); only their console copy is dropped
+        self.ros_args = ("--disable-stdout-logs",) if quiet_nodes else ()
 
     # ------------------------------------------------------------------ helpers
     def _event(self, event: str, message: str = "", **values: Any) -> None:
@@ -170,7 +173,7 @@ class MissionRunner:
                        "timeout_plan_response": 15.0}
         with SimSystem(domain_id=self.domain_id, bag_root=self.bag_root, run_id=run_id,
                        planner_params={"environment": env}, choreographer_params=chor_params,
-                       simulator_params=sim_params) as system:
+                       simulator_params=sim_params, ros_args=self.ros_args) as system:
             self.system = system
             from diagnostic_msgs.msg import DiagnosticStatus
 
