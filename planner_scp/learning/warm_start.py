@@ -23,6 +23,7 @@ from __future__ import annotations
 import os
 import threading
 from collections.abc import Callable
+from contextvars import ContextVar
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,7 @@ from planner_scp.resources import models_dir
 from planner_scp.trajectory import Trajectory
 
 MODEL_ENV = "PLANNER_SCP_WARM_START_MODEL"
+_ACTIVE_MODEL: ContextVar[str | None] = ContextVar("planner_scp_warm_start_model", default=None)
 _CACHE: dict[str, WarmStartModel] = {}
 _LOCK = threading.Lock()
 _threads_set = False
@@ -138,6 +140,42 @@ def provider_for(path: str | Path) -> Callable[[PlanProblem], Trajectory]:
 
     nn_custom.__name__ = "nn"
     return nn_custom
+
+
+def learned_candidate(problem: PlanProblem, model_path: str | Path | None = None) -> Trajectory | None:
+    """The network's guess as one candidate of ``auto`` (:mod:`planner_scp.auto_guess`).
+
+    ``None`` when no model can be loaded or the prediction is not finite, so ``auto`` simply
+    goes on without it. The model is ``model_path``, else the one :func:`provider` made active
+    for this call, else the default. (Whether the input is out of distribution is for the caller
+    to judge; the sidecar's ``input_range`` holds the training inputs' per-feature range.)
+    """
+    path = model_path if model_path is not None else _ACTIVE_MODEL.get()
+    try:
+        model = load_cached(path)
+    except (OSError, ValueError, KeyError, RuntimeError):
+        return None
+    traj = predict(problem, model)
+    return traj if traj.is_finite() else None
+
+
+def provider(kind: str, model_path: str | Path | None = None) -> Callable[[PlanProblem], object]:
+    """Provider for ``kind`` (``nn`` or ``auto``) using the model at ``model_path`` (the node's parameter)."""
+    if kind == "nn":
+        return provider_for(model_path) if model_path else nn_guess
+    if kind == "auto":
+        def auto_with_model(problem: PlanProblem):
+            from planner_scp.auto_guess import auto_guess
+
+            token = _ACTIVE_MODEL.set(str(model_path) if model_path else None)
+            try:
+                return auto_guess(problem)
+            finally:
+                _ACTIVE_MODEL.reset(token)
+
+        auto_with_model.__name__ = "auto"
+        return auto_with_model
+    raise ValueError(f"no learned provider for initial guess kind {kind!r} (known: nn, auto)")
 
 
 register_guess("nn", nn_guess)
