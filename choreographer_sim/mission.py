@@ -8,8 +8,8 @@ trajectory's virtual keep-out boxes and planner overrides pushed through the cho
 ``plan_*`` parameters (the paper's dynamic iteration/tolerance/discretisation parameters).
 
 Operational logic (the paper's): a leg is aborted when localization confidence is lost
-(``gnc/ekf`` covariance of a lost estimate) or when the choreographer reports a tracking
-tolerance violation; then the robot is stopped, recovered to HOME with the fallback planner,
+(``gnc/ekf`` covariance of a lost estimate), when the choreographer reports a tracking
+tolerance violation, or when the motion fails otherwise (plan or validation failure); then the robot is stopped, recovered to HOME with the fallback planner,
 the trajectory is marked aborted and the session goes on with the next one. Every step is
 announced on ``/mission/event`` (DiagnosticStatus key/values: event, trajectory, category,
 mode, leg, ...) so that the post-flight analysis can label the plans from the bag alone.
@@ -262,6 +262,9 @@ class MissionRunner:
                 break
         if code in TOLERANCE_CODES and m.abort_on_tolerance_violation:
             aborted, reason = True, f"tracking tolerance violated: {message}"
+        elif not aborted and code not in MOTION_SUCCESS:
+            # a failed plan or validation leaves the robot short of the leg: the round trip is broken
+            aborted, reason = True, f"motion failed ({code}): {message}"
         with self.telemetry.lock:
             plan = dict(self.telemetry.last_status)
         outcome = LegOutcome(traj.id, traj.category, mode, leg, code, message, aborted, reason, plan,
