@@ -111,6 +111,7 @@ class RecorderNode(Node):
         self._subs: dict[str, Any] = {}
         self._skipped: set[str] = set()
         self._lock = threading.Lock()
+        self._last_message = time.monotonic()
         self.create_timer(discovery_period_s, self._discover)
         self.create_timer(flush_period_s, self.writer.flush)
         self._discover()
@@ -121,10 +122,23 @@ class RecorderNode(Node):
         return self.writer.path
 
     def recording(self, topic: str) -> bool:
-        """Whether ``topic`` (absolute name) is subscribed and matched with a publisher."""
+        """Whether ``topic`` (absolute name) is subscribed and matched with every publisher it has."""
         with self._lock:
             sub = self._subs.get(topic)
-        return sub is not None and sub.get_publisher_count() > 0
+        if sub is None:
+            return False
+        matched = sub.get_publisher_count()
+        return matched > 0 and matched >= len(self.get_publishers_info_by_topic(topic))
+
+    def caught_up(self) -> list[str]:
+        """Topics that have publishers but are not (fully) recorded yet; empty when the recorder is caught up."""
+        missing = []
+        for name, types in self.get_topic_names_and_types():
+            if name in self.exclude or name in self._skipped or not types:
+                continue
+            if self.count_publishers(name) > 0 and not self.recording(name):
+                missing.append(name)
+        return missing
 
     def _discover(self) -> None:
         for name, types in self.get_topic_names_and_types():
@@ -146,7 +160,7 @@ class RecorderNode(Node):
         qos_list = [qos_dict(i.qos_profile) for i in infos]
         latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
         reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         type_hash = str(infos[0].topic_type_hash)
@@ -158,10 +172,24 @@ class RecorderNode(Node):
         with self._lock:
             self._subs[name] = sub
 
+    def wait_quiet(self, quiet_s: float = 0.3, timeout_s: float = 5.0) -> bool:
+        """Block until no message has arrived for ``quiet_s`` (the queues are drained); False on timeout.
+
+        Call it after the publishers stopped and before shutdown, so the last messages of a run (the
+        final result, the last telemetry) reach the bag instead of dying in a subscription queue.
+        """
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if time.monotonic() - self._last_message > quiet_s:
+                return True
+            time.sleep(0.02)
+        return False
+
     def _make_callback(self, topic: str):
         writer = self.writer
 
         def on_message(data: bytes, info: Any) -> None:  # two arguments: rclpy passes the MessageInfo
+            self._last_message = time.monotonic()
             now = time.time_ns()
             pub = int(info.get("source_timestamp", 0) or 0) if info else 0
             seq = int(info.get("publication_sequence_number", 0) or 0) if info else 0

@@ -27,23 +27,26 @@ published at ``telemetry_rate_hz`` of sim time.
 Control interface (in process, used by the choreographer): :meth:`SimulatorNode.execute` starts a
 segment and calls back with :class:`ControlFeedback` every control step and once with
 :class:`ControlDone`; :meth:`stop` holds the current pose; :meth:`idle` removes all wrench.
-Parameters are read at start-up.
+Parameters are read at start-up, except :data:`RECONFIGURABLE` (noise, drift, lost-confidence
+regions, real-time factor), which take effect at once (fault injection during a run).
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -58,12 +61,17 @@ from choreographer_sim.simulator import (
 from choreographer_sim.zones import boxes_from_flat
 from planner_scp import ros_convert as rc
 from planner_scp.node import LATCHED, RELIABLE
-from planner_scp.problem import load_environment
+from planner_scp.problem import ProblemError, load_environment
 from planner_scp.quaternion import conjugate, rotate
 from planner_scp.segment import Segment, Setpoint
 
 TICK_PERIOD_S = 0.01
+TELEMETRY = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+                       history=HistoryPolicy.KEEP_LAST)
 MAX_STEPS_PER_TICK = 200
+#: Parameters that take effect at run time (fault injection, speed-up); the others are read at start-up.
+RECONFIGURABLE = ("real_time_factor", "force_noise_std", "torque_noise_std", "drift_rate", "position_noise",
+                  "attitude_noise", "lost_regions", "lost_drift_rate")
 
 
 @dataclass(frozen=True)
@@ -109,7 +117,7 @@ class SimulatorNode(Node):
         super().__init__(node_name, context=context,
                          parameter_overrides=list(parameter_overrides) if parameter_overrides else None)
         for name, (default, desc) in _PARAMS.items():
-            descriptor = ParameterDescriptor(description=desc, read_only=True)
+            descriptor = ParameterDescriptor(description=desc, read_only=name not in RECONFIGURABLE)
             if default is None:  # an empty list would be typed BYTE_ARRAY: declare the type, unset = []
                 self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, descriptor)
             else:
@@ -145,15 +153,49 @@ class SimulatorNode(Node):
         self._token = 0
         self.last_output: StepOutput | None = None
 
-        self._pub_pose = self.create_publisher(PoseStamped, "loc/pose", RELIABLE)
-        self._pub_twist = self.create_publisher(TwistStamped, "loc/twist", RELIABLE)
-        self._pub_truth = self.create_publisher(PoseStamped, "loc/truth/pose", RELIABLE)
-        self._pub_truth_twist = self.create_publisher(TwistStamped, "loc/truth/twist", RELIABLE)
-        self._pub_ekf = self.create_publisher(Odometry, "gnc/ekf", RELIABLE)
-        self._pub_cmd = self.create_publisher(WrenchStamped, "gnc/ctl/command", RELIABLE)
+        # deep histories: faster than real time, one tick publishes bursts that a busy subscriber
+        # (the recorder) must not lose
+        self._pub_pose = self.create_publisher(PoseStamped, "loc/pose", TELEMETRY)
+        self._pub_twist = self.create_publisher(TwistStamped, "loc/twist", TELEMETRY)
+        self._pub_truth = self.create_publisher(PoseStamped, "loc/truth/pose", TELEMETRY)
+        self._pub_truth_twist = self.create_publisher(TwistStamped, "loc/truth/twist", TELEMETRY)
+        self._pub_ekf = self.create_publisher(Odometry, "gnc/ekf", TELEMETRY)
+        self._pub_cmd = self.create_publisher(WrenchStamped, "gnc/ctl/command", TELEMETRY)
         self._pub_segment = self.create_publisher(MultiDOFJointTrajectory, "gnc/ctl/segment", LATCHED)
         self._pub_clock = self.create_publisher(Clock, "/clock", RELIABLE) if self._publish_clock else None
         self.create_timer(TICK_PERIOD_S, self._tick)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+    # ------------------------------------------------------------------ run-time reconfiguration
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == "lost_regions":
+                try:
+                    boxes_from_flat(list(p.value), "lost_regions")
+                except ProblemError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+            elif p.name == "real_time_factor" and not p.value > 0:
+                return SetParametersResult(successful=False, reason=f"real_time_factor must be positive, got {p.value}")
+            elif p.name in RECONFIGURABLE and not (math.isfinite(p.value) and p.value >= 0):
+                return SetParametersResult(successful=False, reason=f"{p.name} must be finite and >= 0, got {p.value}")
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        with self._lock:
+            loc = self.sim.loc.config
+            for p in params:
+                if p.name == "lost_regions":
+                    loc = replace(loc, lost_regions=tuple(boxes_from_flat(list(p.value), "lost_regions")))
+                elif p.name in ("drift_rate", "position_noise", "attitude_noise", "lost_drift_rate"):
+                    loc = replace(loc, **{p.name: float(p.value)})
+                elif p.name in ("force_noise_std", "torque_noise_std"):
+                    setattr(self.sim, p.name, float(p.value))
+                elif p.name == "real_time_factor":
+                    self._sim0, self._wall0 = self.sim.t, time.monotonic()  # no jump in sim time
+                    self.real_time_factor = float(p.value)
+            self.sim.loc.config = loc
 
     # ------------------------------------------------------------------ control interface
 
@@ -228,7 +270,9 @@ class SimulatorNode(Node):
                     self._on_feedback = self._on_done = None
                 if out.t + 1e-9 >= self._next_telemetry:
                     telemetry.append(out)
-                    self._next_telemetry = out.t + self._telemetry_period - 1e-9
+                    # keep the phase: the average rate is telemetry_rate_hz even when it does not divide rate_hz
+                    self._next_telemetry = max(self._next_telemetry + self._telemetry_period,
+                                               out.t + 0.5 * self._telemetry_period)
             sim_now = self.sim.t
         for out in telemetry:
             self._publish(out)

@@ -159,7 +159,8 @@ class SimSystem:
     def wait_ready(self, timeout_s: float = 20.0, planners: Sequence[str] | None = None,
                    topics: Sequence[str] = CORE_TOPICS) -> None:
         """Until planners are registered and reachable, a pose is known, the client is connected and the
-        recorder records ``topics``; TimeoutError names what is missing."""
+        recorder records ``topics`` and every other topic that has a publisher (so that nothing a run
+        publishes from now on is lost); TimeoutError names what is missing."""
         wanted = list(planners) if planners is not None else (["scp", "trapezoidal"] if self.planner else ["trapezoidal"])
         deadline = time.monotonic() + timeout_s
         while True:
@@ -170,6 +171,8 @@ class SimSystem:
                 missing.append("motion client")
             if self.recorder is not None:
                 missing += [f"recording {t}" for t in topics if not self.recorder.recording(t)]
+                if not missing:  # and every other topic that has a publisher by now
+                    missing += [f"recording {t}" for t in self.recorder.caught_up()]
             if not missing:
                 return
             if time.monotonic() > deadline:
@@ -182,7 +185,13 @@ class SimSystem:
         return self.client.wait_result(self.client.send_move(states), timeout_s)
 
     def close(self) -> None:
-        """Stop everything; the recorder writes the final bag summary."""
+        """Stop everything. The other nodes stop first and the recorder drains its queues, then writes
+        the final bag summary, so the last messages of the run are in the bag."""
+        if self.recorder is not None and not self.runtime.closed:
+            for node in self.runtime.nodes:
+                if node is not self.recorder:
+                    self.runtime.executor.remove_node(node)
+            self.recorder.wait_quiet()
         self.runtime.close()
 
     def __enter__(self) -> SimSystem:  # noqa: PYI034 - typing.Self needs Python 3.11

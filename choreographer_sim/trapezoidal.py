@@ -120,6 +120,25 @@ def _relative_rotation(q0: np.ndarray, q1: np.ndarray) -> tuple[float, np.ndarra
     return angle, axis
 
 
+def _sample_times(breakpoints: list[float], grid: list[float], duration: float, tol: float = 1e-6) -> list[float]:
+    """Breakpoints plus grid times, sorted, without near-duplicates.
+
+    A grid time within ``tol`` of a breakpoint is dropped (a setpoint an instant before a breakpoint
+    would carry the wrong acceleration for the whole next interval), and of breakpoints closer than
+    ``tol`` only the last is kept (it is evaluated after all of them). Segment times go out in whole
+    nanoseconds, so nearly equal times would otherwise arrive equal and fail validation.
+    """
+    bps = sorted(t for t in breakpoints if 0.0 <= t <= duration)
+    kept: list[float] = []
+    for t in bps:
+        if kept and t - kept[-1] < tol:
+            kept[-1] = t
+        else:
+            kept.append(t)
+    extra = [t for t in grid if 0.0 <= t <= duration and all(abs(t - b) >= tol for b in kept)]
+    return sorted(kept + extra)
+
+
 def _leg(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, cfg: TrapezoidalSettings,
          min_duration: float = 0.0) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                    np.ndarray, np.ndarray]]:
@@ -140,9 +159,9 @@ def _leg(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, cfg: Tr
     rot = _Ramp.fair(angle, duration, cfg.desired_omega, cfg.desired_alpha)
     unit = delta / dist if dist > 0 else np.zeros(3)
     half_period = 0.5 / cfg.desired_rate
-    times = set(lin.breakpoints()) | set(rot.breakpoints()) | set(np.arange(0.0, duration, half_period).tolist())
     out = []
-    for t in sorted(x for x in times if 0.0 <= x <= duration):
+    for t in _sample_times(lin.breakpoints() + rot.breakpoints(), np.arange(0.0, duration, half_period).tolist(),
+                           duration):
         s, sd, sdd = lin.at(t)
         th, thd, thdd = rot.at(t)
         q = normalize(multiply(q0, rotation_vector_to_quaternion(axis * th)))

@@ -55,6 +55,10 @@ class RosRuntime:
         except ExternalShutdownException:
             pass
 
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
     def close(self, timeout_s: float = 10.0) -> None:
         """Stop spinning, destroy the nodes, shut the context down (idempotent)."""
         if self._closed:

@@ -216,3 +216,29 @@ def test_bad_zone_file(tmp_path):
     bad.write_text("keepins: []\n")
     with pytest.raises(ProblemError, match="unknown key"):
         load_zones(bad)
+
+
+def test_trapezoidal_segments_survive_the_wire_for_many_moves():
+    """Setpoint times stay distinct after nanosecond rounding and accelerations integrate into the
+    next setpoint, for seeded random moves (a near-duplicate time once slipped through)."""
+    from planner_scp import ros_convert as rc
+
+    rng = np.random.default_rng(7)
+    zones = default_zones("iss")
+    for _ in range(25):
+        p0 = rng.uniform([10.2, -9.0, 4.2], [11.6, -3.0, 5.5])
+        p1 = p0 + rng.normal(size=3) * rng.uniform(0.05, 1.0)
+        q1 = from_axis_angle(rng.normal(size=3), rng.uniform(0.0, 2.0))
+        for faceforward in (False, True):
+            code, message, seg = trap((p0, I), (np.clip(p1, [10.0, -11.0, 4.1], [12.0, -3.1, 5.6]), q1),
+                                      faceforward=faceforward)
+            if code is PlanResponse.ALREADY_THERE:
+                continue
+            assert code is PlanResponse.SUCCESS, message
+            wire = rc.msg_to_segment(rc.segment_to_msg(seg, rc.ns_to_stamp(0)))
+            assert np.min(np.diff(wire.t)) > 1e-7
+            assert check_segment(wire, zones, 0.0, NOMINAL, faceforward=True).ok
+            p, q, v, _ = seg.sample_many(seg.t[1:] - 1e-12)
+            assert np.max(np.linalg.norm(p - seg.position[1:], axis=1)) < 1e-6
+            assert np.max(np.linalg.norm(v - seg.velocity[1:], axis=1)) < 1e-6
+            assert float(np.max(angle_between(q, seg.orientation[1:]))) < 1e-6

@@ -75,16 +75,18 @@ def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path)
             assert counts[f"/mob/planner_scp/plan/{leaf}"] == 1, leaf
         assert counts["/mob/planner_scp/plan/feedback"] >= 1
         assert counts["/mob/planner/register"] >= 2  # scp and trapezoidal (latched)
-        assert counts["/mob/state"] >= 4  # IDLE, PLANNING, CONTROLLING, STOPPED
+        assert counts["/mob/state"] >= 3  # (IDLE,) PLANNING, CONTROLLING, STOPPED
         assert counts["/mob/choreographer/segment"] == 1 and counts["/gnc/ctl/segment"] == 1
         assert counts["/mob/mapper/zones"] == 1
         for topic in ("/loc/pose", "/loc/truth/pose", "/loc/twist", "/gnc/ekf", "/gnc/ctl/command"):
-            assert counts[topic] >= 10 * duration * 0.9, (topic, counts[topic])  # 10 Hz of sim time
+            assert counts[topic] >= 10 * duration, (topic, counts[topic])  # 10 Hz of sim time, the whole flight
         assert counts["/rosout"] >= 3 and counts["/parameter_events"] >= 5 and counts["/clock"] > 0
-        results, pushed, states = [], set(), []
+        results, pushed, states, pose_stamps = [], set(), [], []
         for conn, _t, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
-            if conn.topic == "/mob/motion/result":
+            if conn.topic == "/loc/truth/pose":
+                pose_stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+            elif conn.topic == "/mob/motion/result":
                 results.append({kv.key: kv.value for kv in msg.values})
             elif conn.topic == "/parameter_events" and msg.node == "/planner_scp":
                 pushed |= {p.name for p in msg.changed_parameters}
@@ -92,7 +94,11 @@ def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path)
                 states.append(msg.message)
         assert [r["response_name"] for r in results] == ["SUCCESS", "ALREADY_THERE"]
         assert {"desired_vel", "desired_accel", "desired_omega", "desired_alpha", "max_time"} <= pushed
-        assert states[:4] == ["IDLE", "PLANNING", "CONTROLLING", "STOPPED"]
+        # the latched IDLE from before the run reaches a late-joining recorder only if PLANNING does not
+        # replace it in the depth-1 history first; the states of the run itself are all there
+        assert [x for x in states if x != "IDLE"][:3] == ["PLANNING", "CONTROLLING", "STOPPED"]
+        gaps = np.diff(np.sort(pose_stamps))
+        assert np.all(gaps < 0.15), float(np.max(gaps))  # no telemetry sample lost (10 Hz of sim time)
 
 
 def test_plan_deadline_fires_as_plan_failed_not_a_hang():
@@ -255,12 +261,20 @@ def test_tracking_violation_without_and_with_replanning():
 
 
 def test_lost_localization_means_no_pose():
-    with hard_timeout(60), reserve_domain_id() as lease:
-        lost = [10.7, -7.2, 4.7, 11.1, -6.8, 5.1]  # the start pose is inside
-        with SimSystem(domain_id=lease.domain_id, record=False, with_planner=False,
-                       choreographer_params={"planner": "trapezoidal"},
-                       simulator_params={**FAST_SIM, "lost_regions": lost}) as system:
-            wait_for(lambda: system.choreographer.planner_ready("trapezoidal") and system.client.connected(),
-                     20.0, "the trapezoidal planner")
-            code, message, _ = system.move([GOAL], timeout_s=20)
-            assert code == MotionResponse.CANNOT_QUERY_ROBOT_POSE and "no robot pose" in message
+    chor_params = {"planner": "trapezoidal", "pose_timeout": 0.3}
+    with (hard_timeout(60), reserve_domain_id() as lease,
+          SimSystem(domain_id=lease.domain_id, record=False, with_planner=False, choreographer_params=chor_params,
+                    simulator_params=FAST_SIM) as system):
+        system.wait_ready(planners=["trapezoidal"], topics=())
+        sim, chor = system.simulator, system.choreographer
+        (bad,) = sim.set_parameters(to_parameters({"lost_regions": [1.0, 2.0, 3.0]}))
+        assert not bad.successful and "multiple of 6" in bad.reason
+        lost = [10.7, -7.2, 4.7, 11.1, -6.8, 5.1]  # around the start pose: fault injected at run time
+        assert sim.set_parameters(to_parameters({"lost_regions": lost}))[0].successful
+        wait_for(lambda: chor.current_pose() is None, 5.0, "loc/pose to stop")
+        code, message, _ = system.move([GOAL], timeout_s=20)
+        assert code == MotionResponse.CANNOT_QUERY_ROBOT_POSE and "no robot pose" in message
+        assert sim.set_parameters(to_parameters({"lost_regions": []}))[0].successful
+        wait_for(lambda: chor.current_pose() is not None, 5.0, "loc/pose to come back")
+        code, message, _ = system.move([GOAL], timeout_s=30)
+        assert code == MotionResponse.SUCCESS, message

@@ -123,9 +123,9 @@ def test_goal_answered_with_segment_status_and_guess():
         results = wait_for(lambda: h.results(gid), 5.0, "result")
         assert len(results) == 1
         _check_segment(results[0], START, GOAL, 30)
-        guess = [m for m in h.col.get(plan_topic("scp", "initial_guess"))
-                 if str(rc.goal_id_of(m.header.stamp)) == gid]
-        assert len(guess) == 1 and len(guess[0].poses) == 31
+        guess = wait_for(lambda: [m for m in h.col.get(plan_topic("scp", "initial_guess"))
+                                  if str(rc.goal_id_of(m.header.stamp)) == gid], 5.0, "the initial guess")
+        assert len(guess) == 1 and len(guess[0].poses) == 31  # published after the status (analysis only)
         fb = h.feedback(gid)
         assert fb and {"scp_iteration", "qp_iterations", "perc_complete", "secs_remaining"} <= set(fb[-1])
         time.sleep(0.2)
