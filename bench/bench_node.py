@@ -68,7 +68,8 @@ class Client:
         self.pub_goal = n.create_publisher(PathMsg, plan_topic("scp", "goal"), RELIABLE)
         self.pub_zones = n.create_publisher(MarkerArray, ZONES_TOPIC, LATCHED)
         n.create_subscription(DiagnosticStatus, plan_topic("scp", "status"), self._on_status, RELIABLE)
-        n.create_subscription(MultiDOFJointTrajectory, plan_topic("scp", "result"), self._on_result, RELIABLE)
+        n.create_subscription(MultiDOFJointTrajectory, plan_topic("scp", "result"), self._on_result, RELIABLE,
+                              raw=True)
         n.create_subscription(KeyValue, "mob/planner/register", self._on_register, LATCHED_SUB)
 
     def _on_status(self, msg: DiagnosticStatus) -> None:
@@ -78,10 +79,11 @@ class Client:
             self.status[v["goal_id"]] = (t, v)
             self.cond.notify_all()
 
-    def _on_result(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_result(self, data: bytes) -> None:
+        _segment, stamp, _frame = rc.cdr_to_segment(data)  # decoded, as the choreographer does
         t = time.perf_counter()
         with self.cond:
-            self.result[str(rc.goal_id_of(msg.header.stamp))] = t
+            self.result[str(rc.goal_id_of(stamp))] = t
             self.cond.notify_all()
 
     def _on_register(self, msg: KeyValue) -> None:

@@ -210,7 +210,7 @@ class SimulatorNode(Node):
             self._token += 1
             self._on_feedback, self._on_done = on_feedback, on_done
             stamp = rc.ns_to_stamp(self.sim_stamp_ns(start))
-        self._pub_segment.publish(rc.segment_to_msg(segment, stamp, self.frame_id))
+        self._pub_segment.publish(rc.segment_to_cdr(segment, stamp, self.frame_id))
         return self.sim_stamp_ns(start)
 
     def stop(self) -> None:

@@ -89,7 +89,7 @@ class TrapezoidalPlannerNode(Node):
         values = {"goal_id": str(request.goal_id), "planner": NAME, "response": int(code),
                   "response_name": code.name, "solve_time_s": time.perf_counter() - t0}
         if segment is not None and code > 0:
-            self._pub_result.publish(rc.segment_to_msg(segment, msg.header.stamp, self.frame_id))
+            self._pub_result.publish(rc.segment_to_cdr(segment, msg.header.stamp, self.frame_id))
             values.update({"segment_points": len(segment), "segment_duration_s": segment.duration})
         self._pub_status.publish(rc.make_status(plan_topic(NAME, "status"), level_for(code), message, values, NAME))
 

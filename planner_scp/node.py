@@ -322,7 +322,7 @@ class PlannerNode(Node):
         stamp = rc.goal_stamp(job.request.goal_id)
         with self._pub_lock:
             if segment is not None:
-                self._pub_result.publish(rc.segment_to_msg(segment, stamp, self._frame_id))
+                self._pub_result.publish(rc.segment_to_cdr(segment, stamp, self._frame_id))
                 job.values["segment_points"] = len(segment)
                 job.values["segment_duration_s"] = segment.duration
         self._publish_status(job, code, message)

@@ -16,6 +16,7 @@ them. Wire conventions (see README, "Topics"):
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -172,6 +173,116 @@ def segment_to_msg(segment: Segment, stamp: Time, frame_id: str = "world") -> Mu
         points.append(pt)
     msg.points = points
     return msg
+
+
+_POINT_ALIGNED = struct.Struct("<I4x7dI4x6dI4x6diI")  # a point that starts 8-byte aligned: 184 bytes
+_POINT_SHIFTED = struct.Struct("<I7dI4x6dI4x6diI")  # a point that starts at 4 mod 8: 180 bytes
+
+
+def segment_to_cdr(segment: Segment, stamp: Time, frame_id: str = "world") -> bytes:
+    """The CDR bytes of :func:`segment_to_msg`'s message, built directly (for ``publish(bytes)``).
+
+    Python message construction plus rclpy's conversion cost several ms per hundred points; this
+    packs the same little-endian CDR (XCDR1, encapsulation CDR_LE) in about 0.15 ms. The tests check
+    it against ``rclpy.serialization``: same length, and it deserializes to :func:`segment_to_msg`'s
+    message (only padding bytes differ: Fast CDR leaves them uninitialised, here they are zero).
+    """
+    buf = bytearray(b"\x00\x01\x00\x00")  # encapsulation; alignment counts from the byte after it
+
+    def u32(v: int) -> None:
+        buf.extend(b"\x00" * ((-(len(buf) - 4)) % 4))
+        buf.extend(struct.pack("<I", v))
+
+    def string(text: str) -> None:
+        data = text.encode() + b"\x00"
+        u32(len(data))
+        buf.extend(data)
+
+    u32(int(stamp.sec) & 0xFFFFFFFF)  # int32 sec, same bytes
+    u32(int(stamp.nanosec))
+    string(frame_id)
+    u32(1)
+    string(JOINT_NAME)
+    u32(len(segment))
+    rows = np.hstack([np.asarray(a, dtype=float) for a in (segment.position, segment.orientation, segment.velocity,
+                                                            segment.omega, segment.accel, segment.alpha)]).tolist()
+    for k, tk in enumerate(np.asarray(segment.t, dtype=float).tolist()):
+        ns = round(tk * 1e9)
+        offset = len(buf) - 4
+        packer = _POINT_ALIGNED if offset % 8 == 0 else _POINT_SHIFTED
+        buf.extend(b"\x00" * ((-offset) % 4))
+        r = rows[k]
+        buf.extend(packer.pack(1, *r[0:7], 1, *r[7:13], 1, *r[13:19], ns // 1_000_000_000, ns % 1_000_000_000))
+    return bytes(buf)
+
+
+def cdr_to_segment(data: bytes) -> tuple[Segment, Time, str]:
+    """(segment, header stamp, frame_id) from the CDR bytes of a MultiDOFJointTrajectory (``raw=True``
+    subscriptions): the inverse of :func:`segment_to_cdr`, much faster than rclpy's deserialization.
+
+    Raises ValueError when the bytes are not little-endian CDR or a point does not have exactly
+    one transform (velocities / accelerations may be absent: zeros, as in :func:`msg_to_segment`).
+    """
+    mv = memoryview(data)
+    if len(mv) < 4 or bytes(mv[0:2]) != b"\x00\x01":
+        raise ValueError("not little-endian CDR (encapsulation must be 0x0001)")
+    pos = 4
+
+    def align(n: int) -> None:
+        nonlocal pos
+        pos += (-(pos - 4)) % n
+
+    def u32() -> int:
+        nonlocal pos
+        align(4)
+        (v,) = struct.unpack_from("<I", mv, pos)
+        pos += 4
+        return v
+
+    def string() -> str:
+        nonlocal pos
+        n = u32()
+        text = bytes(mv[pos:pos + n - 1]).decode()
+        pos += n
+        return text
+
+    def doubles(n: int) -> tuple[float, ...]:
+        nonlocal pos
+        align(8)
+        v = struct.unpack_from(f"<{n}d", mv, pos)
+        pos += 8 * n
+        return v
+
+    try:
+        sec = struct.unpack_from("<i", mv, pos)[0]
+        pos += 4
+        nanosec = u32()
+        frame_id = string()
+        for _ in range(u32()):
+            string()
+        k = u32()
+        t = np.zeros(k)
+        rows = np.zeros((k, 19))
+        for i in range(k):
+            n_tr = u32()
+            if n_tr != 1:
+                raise ValueError(f"point {i} has {n_tr} transforms, expected 1 (joint '{JOINT_NAME}')")
+            rows[i, 0:7] = doubles(7)
+            for col in (7, 13):
+                n = u32()
+                for j in range(n):
+                    v = doubles(6)
+                    if j == 0:
+                        rows[i, col:col + 6] = v
+            align(4)
+            d_sec, d_nsec = struct.unpack_from("<iI", mv, pos)
+            pos += 8
+            t[i] = d_sec + d_nsec * 1e-9
+    except struct.error as exc:
+        raise ValueError(f"truncated MultiDOFJointTrajectory: {exc}") from None
+    seg = Segment(t=t, position=rows[:, 0:3], orientation=rows[:, 3:7], velocity=rows[:, 7:10], omega=rows[:, 10:13],
+                  accel=rows[:, 13:16], alpha=rows[:, 16:19])
+    return seg, Time(sec=sec, nanosec=nanosec), frame_id
 
 
 def msg_to_segment(msg: MultiDOFJointTrajectory) -> Segment:

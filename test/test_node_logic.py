@@ -171,3 +171,34 @@ def test_messages_round_trip():
     np.testing.assert_allclose(zones.keep_in[0].hi, [1, 2, 3])
     zones = table.apply(rc.zones_to_markers([Box.from_corners([0, 0, 0], [1, 1, 1])], [], rc.ns_to_stamp(0)))
     assert len(zones.keep_out) == 0  # DELETEALL first: a new array replaces the old zones
+
+
+def test_fast_segment_serialization_matches_rclpy():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from planner_scp import ros_convert as rc
+
+    rng = np.random.default_rng(5)
+    for k in (0, 1, 2, 7, 101):
+        seg = Segment(np.sort(rng.uniform(0.0, 20.0, k)), *(rng.normal(size=(k, w)) for w in (3, 4, 3, 3, 3, 3)))
+        for frame in ("", "w", "wo", "wor", "world", "world_frame_x"):  # every alignment of the points
+            stamp = rc.ns_to_stamp(int(rng.integers(0, 2**40)))
+            msg = rc.segment_to_msg(seg, stamp, frame)
+            data = rc.segment_to_cdr(seg, stamp, frame)
+            assert len(data) == len(serialize_message(msg))
+            assert deserialize_message(data, MultiDOFJointTrajectory) == msg
+            back, back_stamp, back_frame = rc.cdr_to_segment(serialize_message(msg))
+            assert back_frame == frame and rc.stamp_to_ns(back_stamp) == rc.stamp_to_ns(stamp)
+            ref = rc.msg_to_segment(msg)
+            for name in ("t", "position", "orientation", "velocity", "omega", "accel", "alpha"):
+                assert np.array_equal(getattr(back, name), getattr(ref, name)), name
+    msg = rc.segment_to_msg(seg, rc.ns_to_stamp(1))
+    for pt in msg.points:
+        pt.velocities = []  # another producer may leave them out: zeros
+    assert not rc.cdr_to_segment(serialize_message(msg))[0].velocity.any()
+    msg.points[0].transforms = []
+    with pytest.raises(ValueError, match="expected 1"):
+        rc.cdr_to_segment(serialize_message(msg))
+    with pytest.raises(ValueError, match="CDR"):
+        rc.cdr_to_segment(b"\x00\x00\x00\x00")
