@@ -9,7 +9,11 @@ Constraint blocks (rows of ``A``; ``l <= A z <= u``):
 * bounds   identity on x and u: initial state, keep-in box shrunk by the robot radius, terminal
            position box, zero terminal velocity and rate, planar fixes, per-axis limits;
 * dynamics ``x_{k+1} = psi_k + Ad_k (x_k - xr_k) + Bd_k (u_k - ur_k)`` (hard);
-* attitude vector part of ``q_goal^* (x) q_N`` inside ``+-sin(tol/2)/sqrt(3)`` (linear in q_N, exact);
+* terminal ``||r_N - r_goal|| <= delta`` as a 26-face polytope inscribed in the ball
+           (``BALL_DIRECTIONS``, 85 % of its radius) and the vector part of ``q_goal^* (x) q_N``
+           (linear in q_N) in the cube inscribed in ``||vec|| <= sin(tol/2)``, which bounds
+           ``angle(q_N, q_goal) <= tol`` (no 4-component quaternion equality, which linearisation
+           can make infeasible);
 * norms    ``||v||, ||w||, ||F||, ||M||``: the per-axis box plus the tangent plane of the norm ball
            at the reference, an outer polytope that is exact at convergence;
 * trust    ``|x_k - xr_k|_inf <= Delta + s_tr_k`` (penalised trust region, paper's olive term);
@@ -43,6 +47,27 @@ KEEPOUT_SCALE = 0.1
 #: unit directions of the fixed part of the norm polytope (the cube); with the tangent row at the
 #: reference this is exact at convergence, and measured faster than adding the cube diagonals
 NORM_DIRECTIONS = np.eye(3)
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    theta = np.pi * (1 + 5**0.5) * i
+    return np.column_stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)])
+
+
+def _inscribed_factor(directions: np.ndarray, samples: int = 20000) -> float:
+    """cos of the covering angle: scaling the bounds by it puts the polytope inside the unit ball."""
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(samples, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    cover = np.arccos(np.clip(np.max(v @ directions.T, axis=1), -1, 1)).max()
+    return float(np.cos(cover * 1.05))
+
+
+#: directions of the terminal position polytope: more directions fit the ball better but were
+#: measured to cost OSQP iterations; 26 keep 85 % of the radius (the inscribed cube: 58 %)
+BALL_DIRECTIONS = _fibonacci_sphere(26)
+BALL_INSCRIBED = _inscribed_factor(BALL_DIRECTIONS)
 
 # structural non-zeros of the discrete Jacobians (see dynamics.discretize)
 _AD_BLOCKS = [(R, R, "diag"), (R, V, "diag"), (V, V, "diag"), (Q, Q, "full"), (Q, W, "full"), (W, W, "full")]
@@ -215,7 +240,9 @@ class ConvexSubproblem:
         self.row_blocks["dyn"] = slice(self.row_blocks["dyn_B"].start, self.row_blocks["dyn_B"].stop)
         del dyn_start
         # terminal attitude: 3 rows x 4 quaternion components of x_N
+        nb = BALL_DIRECTIONS.shape[0]
         add("att", np.repeat(np.arange(3), 4), np.tile(self.xi(N, np.arange(6, 10)).ravel(), 3), 3)
+        add("goal_ball", np.repeat(np.arange(nb), 3), np.tile(self.xi(N, np.arange(3)).ravel(), nb), nb)
         # norm polytopes: (7 fixed + 1 tangent) rows per vector per knot
         nd = NORM_DIRECTIONS.shape[0] + 1
         for name, first_cols in (("norm_v", self.xi(np.arange(1, N + 1), np.arange(3, 6))),
@@ -278,11 +305,19 @@ class ConvexSubproblem:
         tr[2 * n_tr:] = 1.0
         self.vals[self.blocks["trust"]] = tr
         # attitude rows: vector part of q_goal^* (x) q_N
+        # terminal attitude: |vec(q_goal^* (x) q_N)|_inf <= sin(tol/2)/sqrt(3), the inscribed cube (rotation
+        # costs are tiny, so the cube's conservatism costs nothing measurable and keeps OSQP fast)
         Lg = left_matrix(conjugate(pb.goal.orientation))[:3]
         self.vals[self.blocks["att"]] = Lg.ravel()
-        s_att = np.sin(pb.goal_attitude_tolerance / 2) / np.sqrt(3.0)
         ra = self.row_blocks["att"]
+        s_att = np.sin(pb.goal_attitude_tolerance / 2) / np.sqrt(3.0)
         self.l[ra], self.u[ra] = -s_att, s_att
+        # terminal position: d_i . (r_N - r_goal) <= delta cos(cover), in scaled r = off + L r~
+        self.vals[self.blocks["goal_ball"]] = BALL_DIRECTIONS.ravel()
+        rb_ = self.row_blocks["goal_ball"]
+        self.l[rb_] = -INF
+        self.u[rb_] = (pb.goal_position_tolerance * BALL_INSCRIBED
+                       + BALL_DIRECTIONS @ (pb.goal.position - sc.x_offset[R])) / sc.length
         # fixed norm directions; tangent rows start as the first axis (redundant) until linearised
         nd = NORM_DIRECTIONS.shape[0] + 1
         dirs = np.vstack([NORM_DIRECTIONS, [1.0, 0.0, 0.0]])
@@ -307,7 +342,7 @@ class ConvexSubproblem:
         xlo[1:, V], xhi[1:, V] = -lim.v_max, lim.v_max
         xlo[1:, Q], xhi[1:, Q] = -1.0, 1.0
         xlo[1:, W], xhi[1:, W] = -lim.w_max, lim.w_max
-        box = pb.goal_position_tolerance / np.sqrt(3.0)
+        box = pb.goal_position_tolerance  # the cube around the ball; the ball rows do the rest
         xlo[N, R] = np.maximum(xlo[N, R], pb.goal.position - box)
         xhi[N, R] = np.minimum(xhi[N, R], pb.goal.position + box)
         xlo[N, V], xhi[N, V] = 0.0, 0.0

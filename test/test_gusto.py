@@ -148,7 +148,7 @@ def test_stored_solution_regression(iss):
                       obstacles=[([10.7, -7.2, 4.6], [11.1, -6.8, 5.1])], num_knots=50)
     res = plan(pb)
     assert res.solved
-    stored_cost = 0.1386667
+    stored_cost = 0.1383412
     assert res.cost == pytest.approx(stored_cost, rel=2e-3)
     mid = res.trajectory.x[25, :3]
     assert np.linalg.norm(mid[[0, 2]] - np.array([10.9, 4.85])) > 0.3  # it went around the box
