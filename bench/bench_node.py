@@ -51,6 +51,7 @@ from planner_scp.node_logic import PlannerSettings, Zones, build_problem
 from planner_scp.ros_runtime import RosRuntime
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen")
+SECTION = "## Node latency benchmark (issue 4)"
 
 
 class Client:
@@ -116,6 +117,65 @@ class Client:
         return t_end - t0, values
 
 
+def readme_section(out: dict) -> str:
+    """The README section for one run (markdown)."""
+    s, m = out["summary"], out["machine"]
+    lines = [
+        SECTION, "",
+        ("End-to-end latency of the `planner_scp` node (goal `nav_msgs/Path` published -> result segment and "
+        "status received and decoded, node in its own process, loopback-only Fast DDS) against the in-process "
+        "`gusto.plan` of exactly the problem the node builds, alternating per repetition; "
+        f"{s['problems']} seeded ISS problems ({', '.join(out['settings']['categories'])}), "
+        f"N = {out['settings']['num_knots']}, {s['reps']} repetitions each (medians). "
+        f"Machine: {m['cpus']} CPUs shared with other jobs, load average {m['load_average'][0]:.1f} at the end "
+        "of the run, so single timings carry a few per cent of scheduling noise. Figures: "
+        "`bench/node_latency.json`."), "",
+        "Reproduce:", "", "```",
+        "PYTHONPATH=. .venv/bin/python bench/bench_node.py --per-category 3 --reps 3 --readme bench/README.md",
+        "```", "",
+        ("| problem | in-process s | node latency s | overhead ms | overhead % | node's solve s | "
+        "latency - node's solve % | node-internal ms | transport ms |"),
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in out["rows"]:
+        lines.append(f"| {r['problem']} | {r['inprocess_solve_s']:.3f} | {r['node_latency_s']:.3f} | "
+                     f"{1e3 * r['overhead_s']:+.1f} | {r['overhead_pct']:+.1f} | {r['node_solve_s']:.3f} | "
+                     f"{r['messaging_overhead_pct']:+.1f} | {1e3 * r['node_internal_s']:.1f} | "
+                     f"{1e3 * r['transport_s']:.1f} |")
+    verdict = "pass" if s["bar_median_overhead_below_5pct"] else "FAIL"
+    lines += [
+        "",
+        (f"- median in-process plan {s['median_inprocess_solve_s']:.3f} s, median node latency "
+        f"{s['median_node_latency_s']:.3f} s"),
+        (f"- node overhead (latency - in-process plan, paired): median {s['median_overhead_ms']:+.1f} ms = "
+        f"{s['median_overhead_pct']:+.1f} % (max {s['max_overhead_pct']:+.1f} %) -> bar median < 5 %: **{verdict}**"),
+        (f"- what the node adds to its own solve (latency - the solve time it reports): median "
+        f"{s['median_messaging_overhead_pct']:.1f} % (max {s['max_messaging_overhead_pct']:.1f} %); node-internal "
+        f"(goal receipt to status: checks, problem, segment, CDR, publication) median "
+        f"{s['median_node_internal_ms']:.1f} ms, transport (DDS both ways, decoding, thread wake-ups) median "
+        f"{s['median_transport_ms']:.1f} ms"),
+        "",
+        ("The paired difference swings by +-10 % from run to run because two solves of one problem differ that "
+        "much on a shared machine; the second line isolates the node's own cost. Segments go on the wire as CDR "
+        "packed with `struct` and are decoded the same way (`ros_convert.segment_to_cdr` / `cdr_to_segment`): "
+        "building the 101-point MultiDOFJointTrajectory as rclpy message objects cost 8-12 ms per plan."),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def update_readme(path: Path, section: str) -> None:
+    """Replace this benchmark's section of ``path`` (or append it), leaving the other sections alone."""
+    text = path.read_text() if path.exists() else "# Benchmarks\n"
+    start = text.find(SECTION)
+    if start < 0:
+        text = text.rstrip("\n") + "\n\n" + section
+    else:
+        nxt = text.find("\n## ", start + len(SECTION))
+        text = text[:start] + section + (text[nxt + 1:] if nxt >= 0 else "")
+    path.write_text(text)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--per-category", type=int, default=3)
@@ -123,7 +183,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--num-knots", type=int, default=100)
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("-o", "--output", default=str(ROOT / "bench" / "node_latency.json"))
+    ap.add_argument("--readme", type=Path, help="write this benchmark's section into that README")
+    ap.add_argument("--summarize-only", action="store_true", help="rewrite the README section from --output")
     args = ap.parse_args(argv)
+    if args.summarize_only:
+        if args.readme:
+            update_readme(args.readme, readme_section(json.loads(Path(args.output).read_text())))
+        return 0
 
     settings = PlannerSettings.from_parameters({"num_knots": args.num_knots})
     config = settings.gusto_config()
@@ -226,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     Path(args.output).write_text(json.dumps(out, indent=1))
     print(json.dumps(summary, indent=1))
+    if args.readme:
+        update_readme(args.readme, readme_section(out))
     return 0
 
 
