@@ -101,6 +101,7 @@ class _TailFile:
 
 @dataclass
 class TopicInfo:
+    """A registered topic: its type, hash, offered QoS, channel id and message count."""
     name: str
     msgtype: str
     type_hash: str
@@ -155,6 +156,7 @@ class BagWriter:
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None,
               sequence: int = 0) -> None:
+        """Buffer one serialized (CDR) message; it reaches the file at the next flush."""
         with self._lock:
             if self.closed:
                 return
@@ -187,6 +189,7 @@ class BagWriter:
 
     @property
     def message_count(self) -> int:
+        """Messages written so far (all topics)."""
         return self._count
 
     def _write_metadata(self, complete: bool) -> None:
@@ -234,6 +237,7 @@ def write_metadata(bag_dir: Path, meta: Mapping[str, Any]) -> None:
 
 @dataclass
 class RepairReport:
+    """What :func:`repair` kept: messages per topic, and whether the file was rewritten."""
     path: Path
     messages: int
     topics: dict[str, int]

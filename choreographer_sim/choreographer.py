@@ -80,9 +80,13 @@ class ControlInterface(Protocol):
     """What the choreographer needs from the controller (SimulatorNode implements it)."""
 
     def execute(self, segment: Segment, on_feedback: Callable[[Any], None] | None = None,
-                on_done: Callable[[Any], None] | None = None) -> int: ...
+                on_done: Callable[[Any], None] | None = None) -> int:
+        """Fly ``segment`` from now; feedback every control step, one done call; returns the start stamp (ns)."""
+        ...
 
-    def stop(self) -> None: ...
+    def stop(self) -> None:
+        """Hold the current pose (cancels the segment, no done call)."""
+        ...
 
 
 def _param_value(value: Any) -> ParameterValue:
@@ -119,6 +123,7 @@ class PlannerClient:
         self.list_params = node.create_client(ListParameters, f"planner_{name}/list_parameters")
 
     def ready(self) -> bool:
+        """Goal topic matched and both parameter services up: a plan request can go out."""
         return (self.pub_goal.get_subscription_count() > 0 and self.set_params.service_is_ready()
                 and self.list_params.service_is_ready())
 
@@ -255,10 +260,12 @@ class ChoreographerNode(Node):
                 client.registered, client.description = True, msg.value
 
     def registered_planners(self) -> list[str]:
+        """Names of the planners registered now."""
         with self._lock:
             return sorted(n for n, c in self.planners.items() if c.registered)
 
     def planner_ready(self, name: str) -> bool:
+        """Whether planner ``name`` is registered and reachable."""
         with self._lock:
             c = self.planners.get(name)
             return c is not None and c.registered and c.ready()
@@ -269,6 +276,7 @@ class ChoreographerNode(Node):
             self._pose = (p, q, time.monotonic())
 
     def current_pose(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The latest loc/pose (position, orientation), or None when older than ``pose_timeout``."""
         with self._lock:
             if self._pose is None or time.monotonic() - self._pose[2] > self._values["pose_timeout"]:
                 return None
@@ -654,5 +662,6 @@ class ChoreographerNode(Node):
 
     @property
     def busy(self) -> bool:
+        """Whether a motion goal is in progress."""
         with self._lock:
             return self._motion is not None

@@ -23,6 +23,7 @@ from planner_scp.ros_env import configure_loopback
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command-line options (``--ros-args`` and what follows go to ROS)."""
     p = argparse.ArgumentParser(prog="choreographer_sim", description=__doc__.splitlines()[0])
     p.add_argument("--move", nargs="+", type=float, metavar="V",
                    help="fly one MOVE to x y z [qx qy qz qw] and exit (repeat the option for more states)",
@@ -47,6 +48,7 @@ def _states(moves: list[list[float]]) -> list[tuple[list[float], list[float]]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the one-process system; serve goals until Ctrl-C, or fly ``--move`` and exit."""
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args: list[str] = []
     if "--ros-args" in argv:

@@ -190,6 +190,7 @@ class ToleranceMonitor:
 
     def update(self, t: float, position: float, attitude: float, velocity: float, omega: float
                ) -> tuple[MotionResponse, str] | None:
+        """Feed one control step's errors (sim time ``t``); (code, message) once a violation has lasted long enough."""
         checks = (("position", position, self.mode.tolerance_pos, MotionResponse.TOLERANCE_VIOLATION_POSITION, "m"),
                   ("attitude", attitude, self.mode.tolerance_att, MotionResponse.TOLERANCE_VIOLATION_ATTITUDE, "rad"),
                   ("velocity", velocity, self.mode.tolerance_vel, MotionResponse.TOLERANCE_VIOLATION_VELOCITY, "m/s"),

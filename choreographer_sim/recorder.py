@@ -119,6 +119,7 @@ class RecorderNode(Node):
 
     @property
     def bag_path(self) -> Path:
+        """The bag directory of this run."""
         return self.writer.path
 
     def recording(self, topic: str) -> bool:

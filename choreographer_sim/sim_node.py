@@ -76,6 +76,7 @@ RECONFIGURABLE = ("real_time_factor", "force_noise_std", "torque_noise_std", "dr
 
 @dataclass(frozen=True)
 class ControlFeedback:
+    """One control step of the segment in execution: progress, tracking errors, reference."""
     sim_time: float
     progress: float  # fraction of the segment duration elapsed
     errors: TrackingErrors
@@ -84,6 +85,7 @@ class ControlFeedback:
 
 @dataclass(frozen=True)
 class ControlDone:
+    """The segment ended (its last setpoint is held from now on): final errors and estimated pose."""
     sim_time: float
     errors: TrackingErrors | None
     position: np.ndarray  # estimated position at the end
@@ -200,6 +202,7 @@ class SimulatorNode(Node):
     # ------------------------------------------------------------------ control interface
 
     def sim_stamp_ns(self, t: float | None = None) -> int:
+        """Stamp (ns) of sim time ``t`` (default: now)."""
         return self._epoch_ns + round((self.sim.t if t is None else t) * 1e9)
 
     def execute(self, segment: Segment, on_feedback: Callable[[ControlFeedback], None] | None = None,
@@ -220,16 +223,19 @@ class SimulatorNode(Node):
             self._on_feedback = self._on_done = None
 
     def idle(self) -> None:
+        """Remove all wrench (Astrobee's IDLE); cancels the segment without a done call."""
         with self._lock:
             self.sim.idle()
             self._on_feedback = self._on_done = None
 
     @property
     def mode(self) -> Mode:
+        """The controller mode (idle, stop, nominal)."""
         with self._lock:
             return self.sim.mode
 
     def truth(self) -> np.ndarray:
+        """The true state (13) now."""
         with self._lock:
             return self.sim.x.copy()
 

@@ -90,6 +90,7 @@ class ControllerGains:
 
 @dataclass(frozen=True)
 class LocalizationConfig:
+    """Localization error model (see the module docstring); all zero means perfect localization."""
     drift_rate: float = 0.0  # m / sqrt(s), random walk of the position estimate
     position_noise: float = 0.0  # m, white
     attitude_noise: float = 0.0  # rad, white
@@ -113,6 +114,7 @@ class Estimate:
 
 
 class Mode(str, Enum):
+    """Controller mode: no wrench, hold a pose, or follow a segment."""
     IDLE = "idle"
     STOP = "stop"
     NOMINAL = "nominal"
@@ -120,6 +122,7 @@ class Mode(str, Enum):
 
 @dataclass(frozen=True)
 class TrackingErrors:
+    """Distances between reference and estimate (m, rad, m/s, rad/s)."""
     position: float
     attitude: float
     velocity: float
@@ -154,6 +157,7 @@ class Localization:
         self._drift_var = 0.0
 
     def update(self, x: np.ndarray, dt: float) -> Estimate:
+        """Advance the error model by ``dt`` and return the estimate of the true state ``x``."""
         c = self.config
         if c.drift_rate > 0:
             self.bias += self.rng.normal(0.0, c.drift_rate * math.sqrt(dt), 3)
@@ -191,10 +195,12 @@ class TrackingController:
         self.reset_integrators()
 
     def reset_integrators(self) -> None:
+        """Clear the integral terms (new segment or new hold pose)."""
         self.int_pos = np.zeros(3)
         self.int_att = np.zeros(3)
 
     def wrench(self, est: Estimate, ref: Setpoint, dt: float) -> tuple[np.ndarray, np.ndarray, TrackingErrors]:
+        """(force world, moment body, errors) that track ``ref`` from the estimate ``est``."""
         g, m, J = self.gains, self.robot.mass, self.robot.inertia
         e_pos = ref.position - est.position
         e_vel = ref.velocity - est.velocity
@@ -280,6 +286,7 @@ class Simulator:
     # ------------------------------------------------------------------ stepping
 
     def reference(self) -> Setpoint | None:
+        """The setpoint the controller tracks now (None when idle)."""
         if self.mode is Mode.NOMINAL and self.segment is not None:
             return self.segment.sample(self.t - self.segment_start)
         if self.mode is Mode.STOP:

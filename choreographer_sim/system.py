@@ -61,6 +61,7 @@ def to_parameters(values: Mapping[str, Any] | None, kinds: Mapping[str, str] | N
 
 
 def default_params_files() -> list[str]:
+    """The shipped parameter files, loaded before any the user passes."""
     try:
         cfg = config_dir()
     except FileNotFoundError:
@@ -88,6 +89,7 @@ class MotionClient(Node):
             self._cond.notify_all()
 
     def connected(self) -> bool:
+        """Whether the choreographer subscribes to the goal topic."""
         return self._pub.get_subscription_count() > 0
 
     def send_move(self, states: Sequence[tuple[Sequence[float], Sequence[float]]], frame_id: str = "world") -> GoalId:
@@ -99,6 +101,7 @@ class MotionClient(Node):
         return rc.goal_id_of(stamp)
 
     def cancel(self, goal_id: GoalId) -> None:
+        """Cancel the motion goal ``goal_id``."""
         self._pub_cancel.publish(rc.header(rc.goal_stamp(goal_id)))
 
     def wait_result(self, goal_id: GoalId, timeout_s: float = 60.0) -> tuple[int, str, dict[str, str]]:
@@ -150,10 +153,12 @@ class SimSystem:
 
     @property
     def domain_id(self) -> int:
+        """The ROS domain id of this system."""
         return self.runtime.domain_id
 
     @property
     def bag_path(self) -> Path | None:
+        """The bag directory of this run (None without a recorder)."""
         return self.recorder.bag_path if self.recorder is not None else None
 
     def wait_ready(self, timeout_s: float = 20.0, planners: Sequence[str] | None = None,

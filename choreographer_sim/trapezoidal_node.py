@@ -70,6 +70,7 @@ class TrapezoidalPlannerNode(Node):
         return SetParametersResult(successful=True)
 
     def settings(self) -> TrapezoidalSettings:
+        """The current parameters as planner settings."""
         g = {name: self.get_parameter(name).value for name in _PARAMS}
         return TrapezoidalSettings(desired_vel=g["desired_vel"], desired_accel=g["desired_accel"],
                                    desired_omega=g["desired_omega"], desired_alpha=g["desired_alpha"],
@@ -97,6 +98,7 @@ class TrapezoidalPlannerNode(Node):
         self.get_logger().info(f"cancel for goal {rc.goal_id_of(msg.stamp)}: nothing in flight (plans are synchronous)")
 
     def destroy_node(self) -> None:
+        """Unregister (empty description), then destroy."""
         try:
             self._pub_register.publish(KeyValue(key=NAME, value=""))
         except Exception:  # noqa: BLE001, S110 - the context may already be shut down

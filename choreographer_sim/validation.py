@@ -43,12 +43,14 @@ _SPHERE_DIRS = np.array([d / np.linalg.norm(d) if np.any(d) else d for d in _SPH
 
 @dataclass(frozen=True)
 class ValidationResult:
+    """Verdict on a segment: Motion response code (SUCCESS when valid), message, time of the failure."""
     code: MotionResponse
     message: str
     time_s: float = math.nan
 
     @property
     def ok(self) -> bool:
+        """Whether the segment may be flown."""
         return self.code is MotionResponse.SUCCESS
 
 

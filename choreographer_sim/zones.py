@@ -32,6 +32,7 @@ class ZoneSet:
     keep_out_names: tuple[str, ...] = ()
 
     def with_keep_outs(self, boxes: Sequence[Box], names: Sequence[str] | None = None) -> ZoneSet:
+        """These zones plus extra keep-out boxes."""
         names = list(names) if names is not None else [f"keepout_{len(self.keep_out) + i}" for i in range(len(boxes))]
         return ZoneSet(self.keep_in, self.keep_out + tuple(boxes), self.keep_in_names,
                        self.keep_out_names + tuple(names))

@@ -389,6 +389,7 @@ class PlannerNode(Node):
 
     @property
     def busy(self) -> bool:
+        """Whether a goal is being solved or waits for the worker."""
         with self._lock:
             return self._active is not None or self._pending is not None
 

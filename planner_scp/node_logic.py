@@ -21,7 +21,7 @@ import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from planner_scp.problem import (
 )
 from planner_scp.quaternion import angle_between
 from planner_scp.result import PlanResult, PlanStatus
+
+if TYPE_CHECKING:
+    from planner_scp.gusto import GustoConfig
 
 #: Name the planner registers under (Astrobee: node ``planner_<name>``, topics ``mob/planner_<name>/plan``).
 PLANNER_NAME = "scp"
@@ -184,6 +187,7 @@ def validate_parameter(name: str, value: Any) -> str | None:
 
 
 def default_parameters() -> dict[str, Any]:
+    """Every parameter at its default."""
     return {name: spec.default for name, spec in PARAMETERS.items()}
 
 
@@ -195,6 +199,7 @@ class PlannerSettings:
 
     @staticmethod
     def from_parameters(values: Mapping[str, Any]) -> PlannerSettings:
+        """Defaults overridden by ``values``, every value validated (ProblemError names the first bad one)."""
         merged = default_parameters()
         merged.update(values)
         for name, value in merged.items():
@@ -210,8 +215,8 @@ class PlannerSettings:
             return values[name]
         raise AttributeError(name)
 
-    def gusto_config(self):  # -> GustoConfig (imported lazily: gusto pulls in OSQP)
-        """The GuSTO/OSQP configuration these settings ask for."""
+    def gusto_config(self) -> GustoConfig:
+        """The GuSTO/OSQP configuration these settings ask for (gusto is imported lazily: it loads OSQP)."""
         from planner_scp.gusto import GustoConfig
 
         return GustoConfig().with_overrides({
@@ -239,6 +244,7 @@ class GoalId:
 
     @property
     def nanoseconds(self) -> int:
+        """The stamp in nanoseconds."""
         return self.sec * 1_000_000_000 + self.nanosec
 
 
@@ -253,6 +259,7 @@ class PoseIn:
 
 @dataclass(frozen=True)
 class PlanRequest:
+    """A plan request as received: goal id, frame, poses (poses[0] = current pose, poses[-1] = goal)."""
     goal_id: GoalId
     frame_id: str
     poses: tuple[PoseIn, ...]

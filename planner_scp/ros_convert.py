@@ -42,28 +42,34 @@ NS_KEEPOUT = "keepout"
 
 
 def stamp_to_ns(stamp: Time) -> int:
+    """Nanoseconds of a builtin_interfaces/Time."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def ns_to_stamp(ns: int) -> Time:
+    """builtin_interfaces/Time of nanoseconds."""
     ns = int(ns)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def seconds_to_duration(seconds: float) -> Duration:
+    """builtin_interfaces/Duration of seconds (rounded to ns)."""
     ns = round(float(seconds) * 1e9)
     return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def duration_to_seconds(d: Duration) -> float:
+    """Seconds of a builtin_interfaces/Duration."""
     return float(d.sec) + float(d.nanosec) * 1e-9
 
 
 def goal_id_of(stamp: Time) -> GoalId:
+    """The goal id a header stamp names."""
     return GoalId(int(stamp.sec), int(stamp.nanosec))
 
 
 def goal_stamp(goal_id: GoalId) -> Time:
+    """The header stamp of a goal id."""
     return Time(sec=goal_id.sec, nanosec=goal_id.nanosec)
 
 
@@ -71,6 +77,7 @@ def goal_stamp(goal_id: GoalId) -> Time:
 
 
 def pose_msg(position: Sequence[float], orientation: Sequence[float]) -> Pose:
+    """geometry_msgs/Pose of a position and a scalar-last quaternion."""
     p = Pose()
     _set_pose(p, position, orientation)
     return p
@@ -314,6 +321,7 @@ def msg_to_segment(msg: MultiDOFJointTrajectory) -> Segment:
 
 def make_status(name: str, level: int, message: str, values: Mapping[str, Any] | Iterable[tuple[str, Any]],
                 hardware_id: str = "") -> DiagnosticStatus:
+    """A DiagnosticStatus with key/value pairs (values formatted by node_logic.format_value)."""
     msg = DiagnosticStatus()
     msg.level = bytes([int(level)])
     msg.name = name
@@ -325,15 +333,18 @@ def make_status(name: str, level: int, message: str, values: Mapping[str, Any] |
 
 
 def status_values(msg: DiagnosticStatus) -> dict[str, str]:
+    """The key/value pairs of a DiagnosticStatus as a dict."""
     return {kv.key: kv.value for kv in msg.values}
 
 
 def status_level(msg: DiagnosticStatus) -> int:
+    """The level of a DiagnosticStatus as an int (rclpy gives bytes)."""
     level = msg.level
     return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
 
 
 def header(stamp: Time, frame_id: str = "") -> Header:
+    """std_msgs/Header (the cancel message)."""
     return Header(stamp=stamp, frame_id=frame_id)
 
 
@@ -375,6 +386,7 @@ class ZoneTable:
         self.warnings: list[str] = []
 
     def apply(self, arr: MarkerArray) -> Zones:
+        """Apply one MarkerArray; invalid markers are skipped and listed in ``warnings``."""
         self.received = True
         self.warnings = []
         for m in arr.markers:
@@ -407,6 +419,7 @@ class ZoneTable:
 
     @property
     def zones(self) -> Zones:
+        """The zones as the markers received so far define them."""
         keys = sorted(self._boxes)
         return Zones(keep_in=tuple(self._boxes[k] for k in keys if k[0] == NS_KEEPIN),
                      keep_out=tuple(self._boxes[k] for k in keys if k[0] == NS_KEEPOUT))

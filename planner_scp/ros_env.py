@@ -57,6 +57,7 @@ class DomainLease:
     _fd: int | None = None
 
     def release(self) -> None:
+        """Give the domain id back (idempotent)."""
         if self._fd is not None:
             try:
                 fcntl.flock(self._fd, fcntl.LOCK_UN)

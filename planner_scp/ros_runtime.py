@@ -57,6 +57,7 @@ class RosRuntime:
 
     @property
     def closed(self) -> bool:
+        """Whether :meth:`close` ran."""
         return self._closed
 
     def close(self, timeout_s: float = 10.0) -> None:

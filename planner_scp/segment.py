@@ -75,9 +75,11 @@ class Segment:
 
     @property
     def duration(self) -> float:
+        """Seconds from the first to the last setpoint."""
         return float(self.t[-1] - self.t[0]) if len(self) else 0.0
 
     def is_finite(self) -> bool:
+        """Whether no array holds NaN or infinity."""
         return all(bool(np.all(np.isfinite(getattr(self, n)))) for n in
                    ("t", "position", "orientation", "velocity", "omega", "accel", "alpha"))
 
