@@ -125,8 +125,15 @@ def _check_environment(v: Any) -> str | None:
 
 
 def _check_model_path(v: Any) -> str | None:
-    if v and not os.path.isfile(v):
-        return f"model file '{v}' does not exist (empty = the shipped default model)"
+    """A model is a prefix with weights ``PREFIX.pt`` and sidecar ``PREFIX.json`` (either may be named)."""
+    if not v:
+        return None
+    root, ext = os.path.splitext(v)
+    prefix = root if ext in (".pt", ".json") else v
+    missing = [p for p in (prefix + ".pt", prefix + ".json") if not os.path.isfile(p)]
+    if missing:
+        return (f"model '{v}' does not exist: {', '.join(missing)} missing (a model is PREFIX.pt + PREFIX.json; "
+                "empty = the shipped default model)")
     return None
 
 

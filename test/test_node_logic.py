@@ -54,6 +54,15 @@ def test_bad_parameter_values_are_rejected_with_the_reason(name, value, reason):
     assert got is not None and reason in got, got
 
 
+def test_model_path_is_a_weights_and_sidecar_prefix(tmp_path):
+    prefix = tmp_path / "m"
+    (tmp_path / "m.pt").write_bytes(b"")
+    assert "m.json missing" in nl.validate_parameter("model_path", str(prefix))
+    (tmp_path / "m.json").write_text("{}")
+    for name in (str(prefix), str(prefix) + ".pt", str(prefix) + ".json"):
+        assert nl.validate_parameter("model_path", name) is None, name
+
+
 def test_settings_snapshot_and_gusto_config():
     s = nl.PlannerSettings.from_parameters({"max_iterations": 7, "osqp_eps_abs": 1e-4, "max_time": 2})
     assert s.max_iterations == 7 and s.max_time == 2.0 and isinstance(s.max_time, float)
