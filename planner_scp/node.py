@@ -377,7 +377,7 @@ class PlannerNode(Node):
             self._closing = True
             for job in (self._active, self._pending):
                 if job is not None:
-                    job.stop_requested = True
+                    self._claim(job)  # stop it, and let nothing be published for it any more
             self._lock.notify_all()
         self._worker.join(timeout=10.0)
         try:

@@ -114,6 +114,9 @@ def test_plan_deadline_fires_as_plan_failed_not_a_hang():
             assert "plan deadline of 0.3 s exceeded" in message
             assert elapsed < 5.0
             wait_for(lambda: not system.planner.busy, 20.0, "the planner to drop the cancelled goal")
+            # the dynamic parameters were pushed to the planner before the plan
+            assert system.planner.get_parameter("num_knots").value == 300
+            assert system.planner.get_parameter("max_time").value == 0.3
             # the choreographer is back in a waiting state and plans again once the deadline allows it
             results = system.choreographer.set_parameters(
                 to_parameters({"timeout_plan_deadline": 10.0, "plan_num_knots": 30}, {"timeout_plan_deadline": "double"}))
