@@ -33,6 +33,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+# the same threading for both sides: the node process inherits this environment
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from planner_scp.ros_env import configure_loopback, loopback_environment, reserve_domain_id
 
@@ -131,15 +134,16 @@ def readme_section(out: dict) -> str:
         "of the run, so single timings carry a few per cent of scheduling noise. Figures: "
         "`bench/node_latency.json`."), "",
         "Reproduce:", "", "```",
-        "PYTHONPATH=. .venv/bin/python bench/bench_node.py --per-category 3 --reps 3 --readme bench/README.md",
+        "PYTHONPATH=. .venv/bin/python bench/bench_node.py --per-category 3 --reps 4 --readme bench/README.md",
         "```", "",
-        ("| problem | in-process s | node latency s | overhead ms | overhead % | node's solve s | "
-        "latency - node's solve % | node-internal ms | transport ms |"),
-        "|---|---|---|---|---|---|---|---|---|",
+        ("| problem | in-process s | node latency s | overhead ms | overhead % | overhead, fastest reps % | "
+         "node's solve s | latency - node's solve % | node-internal ms | transport ms |"),
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in out["rows"]:
         lines.append(f"| {r['problem']} | {r['inprocess_solve_s']:.3f} | {r['node_latency_s']:.3f} | "
-                     f"{1e3 * r['overhead_s']:+.1f} | {r['overhead_pct']:+.1f} | {r['node_solve_s']:.3f} | "
+                     f"{1e3 * r['overhead_s']:+.1f} | {r['overhead_pct']:+.1f} | {r['overhead_min_pct']:+.1f} | "
+                     f"{r['node_solve_s']:.3f} | "
                      f"{r['messaging_overhead_pct']:+.1f} | {1e3 * r['node_internal_s']:.1f} | "
                      f"{1e3 * r['transport_s']:.1f} |")
     verdict = "pass" if s["bar_median_overhead_below_5pct"] else "FAIL"
@@ -149,6 +153,8 @@ def readme_section(out: dict) -> str:
         f"{s['median_node_latency_s']:.3f} s"),
         (f"- node overhead (latency - in-process plan, paired): median {s['median_overhead_ms']:+.1f} ms = "
         f"{s['median_overhead_pct']:+.1f} % (max {s['max_overhead_pct']:+.1f} %) -> bar median < 5 %: **{verdict}**"),
+        (f"- the same from the fastest repetition of each side (noise only adds time): median "
+         f"{s['median_overhead_min_pct']:+.1f} %, max {s['max_overhead_min_pct']:+.1f} %"),
         (f"- what the node adds to its own solve (latency - the solve time it reports): median "
         f"{s['median_messaging_overhead_pct']:.1f} % (max {s['max_messaging_overhead_pct']:.1f} %); node-internal "
         f"(goal receipt to status: checks, problem, segment, CDR, publication) median "
@@ -156,7 +162,7 @@ def readme_section(out: dict) -> str:
         f"{s['median_transport_ms']:.1f} ms"),
         "",
         ("The paired difference swings by +-10 % from run to run because two solves of one problem differ that "
-        "much on a shared machine; the second line isolates the node's own cost. Segments go on the wire as CDR "
+        "much on a shared machine; the last line isolates the node's own cost. Segments go on the wire as CDR "
         "packed with `struct` and are decoded the same way (`ros_convert.segment_to_cdr` / `cdr_to_segment`): "
         "building the 101-point MultiDOFJointTrajectory as rclpy message objects cost 8-12 ms per plan."),
         "",
@@ -199,7 +205,6 @@ def main(argv: list[str] | None = None) -> int:
     with reserve_domain_id() as lease:
         env = loopback_environment(lease.domain_id)
         env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-        env["OMP_NUM_THREADS"] = "1"
         node_proc = subprocess.Popen([sys.executable, "-m", "planner_scp.node", "--ros-args", "-p",
                                       f"num_knots:={args.num_knots}", "--log-level", "warn"],
                                      env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -250,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
                     "inprocess_solve_s": med(inproc), "node_latency_s": med(node),
                     "node_solve_s": med(solve_node), "node_time_s": med(node_time),
                 }
+                row["inprocess_min_s"], row["node_latency_min_s"] = min(inproc), min(node)
+                # scheduling noise only ever adds time: the fastest of the repetitions is the robust estimate
+                row["overhead_min_pct"] = 100.0 * (min(node) - min(inproc)) / min(inproc)
                 row["overhead_s"] = row["node_latency_s"] - row["inprocess_solve_s"]
                 row["overhead_pct"] = 100.0 * row["overhead_s"] / row["inprocess_solve_s"]
                 row["node_internal_s"] = row["node_time_s"] - row["node_solve_s"]
@@ -276,6 +284,8 @@ def main(argv: list[str] | None = None) -> int:
         "median_overhead_ms": 1e3 * med(r["overhead_s"] for r in rows),
         "median_overhead_pct": med(r["overhead_pct"] for r in rows),
         "max_overhead_pct": max(r["overhead_pct"] for r in rows),
+        "median_overhead_min_pct": med(r["overhead_min_pct"] for r in rows),
+        "max_overhead_min_pct": max(r["overhead_min_pct"] for r in rows),
         "median_messaging_overhead_pct": med(r["messaging_overhead_pct"] for r in rows),
         "max_messaging_overhead_pct": max(r["messaging_overhead_pct"] for r in rows),
         "median_node_internal_ms": 1e3 * med(r["node_internal_s"] for r in rows),
