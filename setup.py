@@ -56,6 +56,7 @@ setup(
             "planner-scp = planner_scp.cli:main",
             "planner_scp = planner_scp.node:main",
             "choreographer_sim = choreographer_sim.main:main",
+            "mission = choreographer_sim.mission:main",
         ],
     },
 )

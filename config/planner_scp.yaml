@@ -10,8 +10,8 @@ planner_scp:
     # GuSTO / OSQP
     max_iterations: 20            # SCP iteration limit (flight 2020: 20)
     osqp_max_iter: 4000           # ADMM iterations per QP
-    osqp_eps_abs: 1.0e-5
-    osqp_eps_rel: 1.0e-5
+    osqp_eps_abs: 1.0e-4          # the core's default: ADMM to 1e-4, then solution polishing
+    osqp_eps_rel: 1.0e-4
     convergence_tolerance: 1.0e-3 # accepted SCP step (scaled max-norm) that counts as converged
     # discretisation and horizon
     num_knots: 100                # N intervals; 0 = ceil(horizon / time_step_s)

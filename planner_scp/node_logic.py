@@ -143,8 +143,9 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
               "workspace and robot: 'iss', 'granite' or a path to an environment YAML file", _check_environment),
     ParamSpec("max_iterations", 20, "int", "SCP (GuSTO outer) iteration limit", _int_in(1, 1000)),
     ParamSpec("osqp_max_iter", 4000, "int", "OSQP ADMM iteration limit per QP", _int_in(1, 1_000_000)),
-    ParamSpec("osqp_eps_abs", 1e-5, "double", "OSQP absolute tolerance", _float_in(0.0, 1.0, lo_open=True)),
-    ParamSpec("osqp_eps_rel", 1e-5, "double", "OSQP relative tolerance", _float_in(0.0, 1.0)),
+    ParamSpec("osqp_eps_abs", 1e-4, "double", "OSQP absolute tolerance (solutions are polished)",
+              _float_in(0.0, 1.0, lo_open=True)),
+    ParamSpec("osqp_eps_rel", 1e-4, "double", "OSQP relative tolerance", _float_in(0.0, 1.0)),
     ParamSpec("convergence_tolerance", 1e-3, "double",
               "accepted SCP step (scaled max-norm) that counts as converged", _float_in(0.0, 10.0, lo_open=True)),
     ParamSpec("num_knots", 100, "int", "N, the number of time intervals; 0 = ceil(horizon / time_step_s)",
@@ -337,23 +338,38 @@ class Zones:
         hi = np.max([b.hi for b in self.keep_in], axis=0)
         return Box.from_corners(lo, hi, "keep_in")
 
+    def keep_in_for(self, start: np.ndarray, goal: np.ndarray, radius: float) -> Box | None:
+        """The position bounds of one plan: the keep-in box that holds both start and goal (shrunk
+        by the radius) when one does, else the bounding box of all keep-ins.
+
+        The keep-in is a union of boxes (the JEM: main module plus the wider dock end); its
+        bounding box is convex but larger than the union, and a plan that uses the extra room fails
+        the choreographer's validation against the union. A box holding both ends is convex and
+        inside the union, so plans within it always validate.
+        """
+        for box in self.keep_in:
+            if box.contains(start, margin=radius) and box.contains(goal, margin=radius):
+                return box
+        return self.keep_in_bounds
+
 
 def build_problem(request: PlanRequest, settings: PlannerSettings, zones: Zones) -> PlanProblem:
     """The planning problem for a checked request (raises ProblemError naming the field).
 
     Start = poses[0] at rest, goal = poses[-1] at rest; intermediate poses are not visited (as in
-    the flight planner). The keep-in is the bounding box of the received keep-in zones (the
-    environment's keep-in until zones arrive); keep-outs are the received keep-out boxes.
+    the flight planner). The keep-in is the received keep-in zone holding both ends, else their
+    bounding box (the environment's keep-in until zones arrive); keep-outs are the received boxes.
     """
     from dataclasses import replace
 
     env = load_environment(settings.environment)
-    bounds = zones.keep_in_bounds
+    first, last = request.poses[0], request.poses[-1]
+    bounds = zones.keep_in_for(np.asarray(first.position, float), np.asarray(last.position, float),
+                               settings.robot_radius)
     if bounds is not None:
         env = replace(env, keep_in=bounds)
     if len(zones.keep_out) > MAX_OBSTACLES:
         raise ProblemError("zones", f"{len(zones.keep_out)} keep-out zones; at most {MAX_OBSTACLES} are supported")
-    first, last = request.poses[0], request.poses[-1]
     start = State(position=np.asarray(first.position, float), orientation=np.asarray(first.orientation, float)
                   / np.linalg.norm(first.orientation))
     goal = State(position=np.asarray(last.position, float), orientation=np.asarray(last.orientation, float)

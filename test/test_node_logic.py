@@ -102,8 +102,12 @@ def test_build_problem_follows_settings_and_zones():
     keep_out = (Box.from_corners([10.95, -6.95, 4.3], [11.05, -6.85, 4.4]),)
     p = nl.build_problem(request(START, GOAL), s, Zones(keep_in, keep_out))
     assert p.num_knots == math.ceil(p.horizon_s / 0.5 - 1e-9) and p.robot_radius == 0.2
-    np.testing.assert_allclose(p.environment.keep_in.lo, [10.0, -9.0, 4.0])  # bounding box of the keep-ins
+    # START and GOAL both lie in the first keep-in box: that box (inside the union) bounds the plan
+    np.testing.assert_allclose(p.environment.keep_in.lo, [10.0, -8.0, 4.0])
     np.testing.assert_allclose(p.environment.keep_in.hi, [12.0, -5.0, 6.0])
+    # ends in different boxes: the bounding box of the keep-ins (the flight planner's bounds)
+    across = nl.build_problem(request(START, PoseIn((11.0, -8.6, 5.0), START.orientation)), s, Zones(keep_in, keep_out))
+    np.testing.assert_allclose(across.environment.keep_in.lo, [10.0, -9.0, 4.0])
     assert len(p.obstacles) == 1
     fixed = nl.PlannerSettings.from_parameters({"horizon_rule": "fixed", "horizon_s": 30.0, "num_knots": 40})
     p2 = nl.build_problem(request(START, GOAL), fixed, Zones())
