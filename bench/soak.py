@@ -1,0 +1,356 @@
+"""Soak: many plans through the planner_scp node and many closed-loop motions, in ONE process.
+
+One :class:`~choreographer_sim.system.SimSystem` (planner_scp + trapezoidal + simulator +
+choreographer on one loopback-only ROS context, no recorder) and one extra client node:
+
+1. ``--plans`` plan requests published straight to the planner node (``mob/planner_scp/plan/goal``),
+   one at a time, small N (``--num-knots``), seeded varied start/goal poses in the JEM (moves of
+   0.1-0.6 m, random yaw); latency = goal published -> status received;
+2. ``--motions`` closed-loop MOVEs through the choreographer (SCP planner, simulator at
+   ``--rtf`` x real time), alternating between two nearby poses; latency = MOVE sent -> result.
+
+RSS (VmRSS), thread count and open file descriptors (/proc/self) are sampled after ``gc.collect()``
+at the start (system up, one warm-up plan done), after each quarter of the plans and after each
+quarter of the motions. Latency percentiles (p50/p90/p99) are reported per quarter of each phase.
+
+    nice -n 10 .venv/bin/python bench/soak.py --plans 500 --motions 100 -o bench/results/soak.json \\
+        --readme bench/README.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+import platform
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from planner_scp.ros_env import configure_loopback, reserve_domain_id
+
+configure_loopback(0, export_domain=False)
+
+import numpy as np
+
+#: Plan poses are drawn around here (inside the JEM keep-in box with margin for the robot).
+CENTRE = np.array([10.9, -7.0, 4.9])
+SPREAD = np.array([0.4, 1.5, 0.25])
+MOTION_A = ((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
+MOTION_B = ((11.05, -6.9, 4.95), (0.0, 0.0, 0.0871557, 0.9961947))
+SECTION = "## Soak and faults (issue 7)"
+
+
+def process_sample() -> dict[str, float]:
+    """RSS (MB), threads and open fds of this process, after a garbage collection."""
+    gc.collect()
+    rss_kb, threads = 0, 0
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                rss_kb = int(line.split()[1])
+            elif line.startswith("Threads:"):
+                threads = int(line.split()[1])
+    return {"rss_mb": round(rss_kb / 1024.0, 2), "threads": threads, "fds": len(os.listdir("/proc/self/fd")),
+            "python_threads": threading.active_count(), "t_s": round(time.monotonic(), 3)}
+
+
+def percentiles(values: list[float]) -> dict[str, float]:
+    """n, p50/p90/p99 and max of ``values`` (seconds)."""
+    if not values:
+        return {"n": 0}
+    a = np.asarray(values, float)
+    return {"n": int(a.size), "p50": round(float(np.percentile(a, 50)), 4), "p90": round(float(np.percentile(a, 90)), 4),
+            "p99": round(float(np.percentile(a, 99)), 4), "max": round(float(a.max()), 4)}
+
+
+def quarters(n: int) -> list[int]:
+    """End indices of the four quarters of ``n`` items (some may repeat for n < 4)."""
+    return [max(1, round(n * k / 4)) for k in (1, 2, 3, 4)] if n else []
+
+
+def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, float(np.sin(yaw / 2)), float(np.cos(yaw / 2)))
+
+
+def plan_cases(n: int, seed: int) -> list[tuple[tuple, tuple]]:
+    """``n`` seeded (start, goal) pose pairs: start near CENTRE, a 0.1-0.6 m move, random yaws."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        start = CENTRE + rng.uniform(-1, 1, 3) * SPREAD
+        d = rng.normal(size=3)
+        goal = start + d / np.linalg.norm(d) * rng.uniform(0.1, 0.6)
+        goal = np.clip(goal, CENTRE - SPREAD - 0.1, CENTRE + SPREAD + 0.1)
+        out.append(((tuple(start), _yaw_quat(rng.uniform(-np.pi, np.pi))),
+                    (tuple(goal), _yaw_quat(rng.uniform(-np.pi, np.pi)))))
+    return out
+
+
+class PlanClient:
+    """Publishes plan goals to the planner node and waits for each status (thread-safe)."""
+
+    def __init__(self, runtime: Any) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        from planner_scp import ros_convert as rc
+        from planner_scp.node import RELIABLE, plan_topic
+
+        self.rc = rc
+        self.cond = threading.Condition()
+        self.statuses: dict[str, tuple[int, str, float]] = {}
+        self.node = runtime.add(rclpy.create_node("soak_plan_client", context=runtime.context))
+        from nav_msgs.msg import Path as PathMsg
+
+        self.pub = self.node.create_publisher(PathMsg, plan_topic("scp", "goal"), RELIABLE)
+        self.sub = self.node.create_subscription(DiagnosticStatus, plan_topic("scp", "status"), self._on_status, RELIABLE)
+        self._ns = time.time_ns()
+
+    def _on_status(self, msg: Any) -> None:
+        v = self.rc.status_values(msg)
+        with self.cond:
+            self.statuses[v.get("goal_id", "")] = (int(v.get("response", "-999")), msg.message, time.monotonic())
+            self.cond.notify_all()
+
+    def connected(self) -> bool:
+        return self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0
+
+    def plan(self, start: tuple, goal: tuple, timeout_s: float) -> tuple[int, str, float]:
+        """(response, message, latency s) of one plan; response -999 on timeout."""
+        self._ns = max(self._ns + 1_000, time.time_ns())
+        stamp = self.rc.ns_to_stamp(self._ns)
+        gid = str(self.rc.goal_id_of(stamp))
+        t0 = time.monotonic()
+        self.pub.publish(self.rc.make_path([start, goal], stamp, "world"))
+        with self.cond:
+            while gid not in self.statuses:
+                left = t0 + timeout_s - time.monotonic()
+                if left <= 0:
+                    return -999, "no status (timeout)", timeout_s
+                self.cond.wait(min(left, 0.1))
+            code, message, t1 = self.statuses.pop(gid)
+        return code, message, t1 - t0
+
+
+def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: float = 50.0, seed: int = 7,
+             plan_timeout_s: float = 30.0, motion_timeout_s: float = 60.0, log: Any = None) -> dict[str, Any]:
+    """Run the soak (see the module docstring) and return the figures."""
+    from choreographer_sim.codes import MotionResponse
+    from choreographer_sim.system import SimSystem
+
+    say = log or (lambda s: None)
+    samples: dict[str, dict[str, float]] = {}
+    plan_lat: list[float] = []
+    plan_codes: dict[str, int] = {}
+    plan_fail_examples: list[str] = []
+    motion_lat: list[float] = []
+    motion_codes: dict[str, int] = {}
+    t_begin = time.monotonic()
+    with reserve_domain_id() as lease, SimSystem(
+            domain_id=lease.domain_id, record=False, planner_params={"num_knots": num_knots},
+            simulator_params={"real_time_factor": rtf, "telemetry_rate_hz": 5.0},
+            choreographer_params={"timeout_plan_deadline": 30.0}) as system:
+        client = PlanClient(system.runtime)
+        system.wait_ready()
+        t0 = time.monotonic()
+        while not client.connected():
+            if time.monotonic() - t0 > 20:
+                raise TimeoutError("soak plan client did not connect to the planner")
+            time.sleep(0.05)
+        cases = plan_cases(plans + 1, seed)
+        client.plan(*cases[0], timeout_s=plan_timeout_s)  # warm-up: first imports, OSQP, caches
+        samples["start"] = process_sample()
+        say(f"start: {samples['start']}")
+        ends = quarters(plans)
+        for i, (start, goal) in enumerate(cases[1:], start=1):
+            code, message, lat = client.plan(start, goal, plan_timeout_s)
+            plan_lat.append(lat)
+            plan_codes[str(code)] = plan_codes.get(str(code), 0) + 1
+            if code != 1 and len(plan_fail_examples) < 5:
+                plan_fail_examples.append(f"{code}: {message[:160]}")
+            for q, end in enumerate(ends, start=1):
+                if i == end and f"plans_q{q}" not in samples:
+                    samples[f"plans_q{q}"] = process_sample()
+                    say(f"plans {i}/{plans}: {samples[f'plans_q{q}']}")
+        mends = quarters(motions)
+        for j in range(1, motions + 1):
+            target = MOTION_B if j % 2 else MOTION_A
+            t1 = time.monotonic()
+            try:
+                code, message, _ = system.move([target], timeout_s=motion_timeout_s)
+            except TimeoutError:
+                code = -999
+            motion_lat.append(time.monotonic() - t1)
+            try:
+                name = MotionResponse(code).name
+            except ValueError:
+                name = str(code)
+            motion_codes[name] = motion_codes.get(name, 0) + 1
+            for q, end in enumerate(mends, start=1):
+                if j == end and f"motions_q{q}" not in samples:
+                    samples[f"motions_q{q}"] = process_sample()
+                    say(f"motions {j}/{motions}: {samples[f'motions_q{q}']}")
+        samples["end"] = process_sample()
+    samples["after_close"] = process_sample()
+
+    def by_quarter(lat: list[float]) -> list[dict[str, float]]:
+        out, lo = [], 0
+        for hi in quarters(len(lat)):
+            out.append(percentiles(lat[lo:hi]))
+            lo = hi
+        return out
+
+    q2 = samples.get("plans_q2", samples["start"])
+    return {
+        "plans": plans, "motions": motions, "num_knots": num_knots, "real_time_factor": rtf, "seed": seed,
+        "plan_responses": plan_codes, "plan_failure_examples": plan_fail_examples,
+        "plans_answered": sum(v for k, v in plan_codes.items() if k != "-999"),
+        "motion_results": motion_codes,
+        "plan_latency_s_by_quarter": by_quarter(plan_lat), "plan_latency_s": percentiles(plan_lat),
+        "motion_latency_s_by_quarter": by_quarter(motion_lat), "motion_latency_s": percentiles(motion_lat),
+        "samples": samples,
+        "rss_growth_mb_start_to_end": round(samples["end"]["rss_mb"] - samples["start"]["rss_mb"], 2),
+        "rss_growth_mb_q2_to_end": round(samples["end"]["rss_mb"] - q2["rss_mb"], 2),
+        "threads_start_end": [samples["start"]["threads"], samples["end"]["threads"]],
+        "fds_start_end": [samples["start"]["fds"], samples["end"]["fds"]],
+        "wall_s": round(time.monotonic() - t_begin, 1),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                    "load_average_end": [round(x, 2) for x in os.getloadavg()]},
+    }
+
+
+def markdown(r: dict[str, Any], command: str) -> str:
+    """The README section for the figures ``r``."""
+    s = r["samples"]
+    lines = [SECTION, "",
+             (f"One process: the planner_scp node, choreographer, trapezoidal planner and simulator (`SimSystem`, no "
+             f"recorder) plus a plan client; {r['plans']} plans straight to the planner node (N = {r['num_knots']}, "
+             f"seeded start/goal in the JEM, 0.1-0.6 m moves, random yaw, one at a time), then {r['motions']} "
+             f"closed-loop MOVEs through the choreographer (simulator at {r['real_time_factor']:g}x real time). "
+             f"RSS/threads/fds from /proc/self after gc. 2 shared CPUs, load average at the end "
+             f"{r['machine']['load_average_end']}; wall time {r['wall_s']} s. Figures: `bench/results/soak.json`."),
+             "", "Reproduce:", "", "```", command, "```", "",
+             "| sample | RSS MB | threads | open fds |", "|---|---|---|---|"]
+    for name, v in s.items():
+        lines.append(f"| {name} | {v['rss_mb']:.1f} | {v['threads']} | {v['fds']} |")
+    lines += ["", "| phase | quarter | n | p50 s | p90 s | p99 s | max s |", "|---|---|---|---|---|---|---|"]
+    for phase, key in (("plans", "plan_latency_s_by_quarter"), ("motions", "motion_latency_s_by_quarter")):
+        for q, v in enumerate(r[key], start=1):
+            if v.get("n"):
+                lines.append(f"| {phase} | Q{q} | {v['n']} | {v['p50']:.3f} | {v['p90']:.3f} | {v['p99']:.3f} | "
+                             f"{v['max']:.3f} |")
+    lines += ["",
+              (f"- plans answered {r['plans_answered']}/{r['plans']}; responses {r['plan_responses']}; "
+              f"motion results {r['motion_results']}"),
+              (f"- RSS start -> end {r['rss_growth_mb_start_to_end']:+.1f} MB (second quarter of the plans -> end "
+              f"{r['rss_growth_mb_q2_to_end']:+.1f} MB); threads {r['threads_start_end'][0]} -> "
+              f"{r['threads_start_end'][1]}; fds {r['fds_start_end'][0]} -> {r['fds_start_end'][1]}"),
+              ]
+    if r["plan_failure_examples"]:
+        lines.append(f"- plan failures (first {len(r['plan_failure_examples'])}): "
+                     + "; ".join(f"`{e}`" for e in r["plan_failure_examples"]))
+    lines += ["", NOTES.strip(), "", FAULTS_TEXT.strip(), ""]
+    fuzz = ROOT / "bench" / "results" / "fuzz.json"
+    if fuzz.is_file():
+        f = json.loads(fuzz.read_text())
+        lines += ["### Fuzz cases (issue 7)", "",
+                  (f"{f['total_cases']} cases tried, {f['crashes']} crashes, {f['hangs']} hangs "
+                  f"(`bench/results/fuzz.json`, {f['wall_s']} s):"), "",
+                  (f"- node goals (fuzzing client of `test/test_fuzz_node.py`, real node): {f['node_goals']['cases']} "
+                  f"-> {f['node_goals']['statuses']}; the node plans correctly afterwards: "
+                  f"{f['node_goals']['plans_correctly_afterwards']}"),
+                  (f"- problem mappings (hypothesis `problem_dicts`): {f['problem_dicts']} (this junk-heavy strategy "
+                   "almost never draws a loadable problem; the accepted path is fuzzed by "
+                   "`test_plausible_problems_validate_consistently`, not counted here)"),
+                  f"- problem-file bytes: {f['file_bytes']}; solver overrides: {f['solver_overrides']}",
+                  f"- `plan()` on sampled problems with 1-5 SCP iterations: {f['plan_calls']['statuses']}", "",
+                  "Reproduce:", "", "```", f["command"], "```", ""]
+    return "\n".join(lines) + "\n"
+
+
+#: Reading of the 500 + 100 run of 2026-12-13 (edit after a new run).
+NOTES = """
+Notes on the 2026-12-13 run: no memory growth (+2.8 MB over 600 operations, flat after the first quarter), no
+leaked threads or descriptors (21 / 24 throughout; closing the system drops them to 6 / 9). Latency p50 stays
+0.22-0.31 s per quarter, but p90 rises from 0.47 s (Q1) to 0.74 s (Q4) and the p99/max outliers (up to 3.5 s) are
+scattered; the cases are seeded i.i.d. draws, so later plans are not harder, and other jobs shared the 2 CPUs (load
+~6) - one run cannot tell machine load from a real drift; rerun on a quiet machine before reading it as one. One of
+the 100 motions ended ALREADY_THERE instead of SUCCESS (not investigated; the soak records counts, not which one).
+The short version (`test/test_soak_short.py`, 40 plans + 5 motions) asserts all plans answered, < 50 MB RSS growth
+from the second quarter to the end and no leaked threads or descriptors.
+"""
+
+
+#: What test/test_faults.py (and the other fault tests) inject; the figures were measured on 2026-12-13 (edit them
+#: from the `-s` output of a new run).
+FAULTS_TEXT = """
+### Faults injected (issue 7)
+
+`.venv/bin/python -m pytest -q -s test/test_faults.py test/test_mission.py test/test_bag.py` (the `-s` prints the
+measured figures); each fault is injected and survived in every run of the suite:
+
+| fault | test | what is asserted | measured (2 shared CPUs, load ~5) |
+|---|---|---|---|
+| planner process SIGKILLed mid-plan (N = 600, own process) | `test_faults.py` | choreographer PLAN_FAILED by the feedback watchdog (3 s) within 5 s of the kill, robot did not move; next MOVE (trapezoidal) SUCCESS | PLAN_FAILED 2.8-3.0 s after the kill (2 runs) |
+| solver at its iteration limit (`plan_max_iterations` = 1 pushed by the choreographer) | `test_faults.py` | planner NO_PATH_EXISTS (-6) "max_iterations: no convergence within 1 SCP iterations", PLAN_FAILED, nothing flown | as asserted |
+| infeasible (fixed 1 s horizon for a 1 m move) | `test_faults.py` | NO_PATH_EXISTS (-6) "infeasible: convex subproblem 1 is infeasible ...", PLAN_FAILED, nothing flown | as asserted |
+| CPU contention: a busy loop on each of the 2 cores, plan deadline 6 s | `test_faults.py` | with the remedy pushed through the choreographer (`plan_time_step_s` 0.5 -> N = 49, `plan_max_iterations` 8) the plan finishes inside the deadline and flies | heavy defaults (N = 300, 20 SCP iterations): PLAN_FAILED, deadline exceeded (6.1-6.3 s, 2 of 2 runs); remedy: plan in 0.66-0.71 s |
+| localization loss mid-segment | `test_mission.py` | the leg aborts, recovery to HOME with the trapezoidal planner, the mission continues | (existing test) |
+| recorder SIGKILLed | `test_bag.py` | the bag opens as it is, at most the last second lost | (existing test) |
+"""
+
+
+def write_readme(path: Path, section: str) -> None:
+    """Replace (or append) the soak section of ``path``; other sections stay as they are."""
+    text = path.read_text() if path.is_file() else ""
+    if SECTION in text:
+        head, _, rest = text.partition(SECTION)
+        nxt = rest.find("\n## ")
+        tail = rest[nxt + 1:] if nxt >= 0 else ""
+        text = head + section + ("\n" + tail if tail else "")
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    path.write_text(text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--plans", type=int, default=500)
+    ap.add_argument("--motions", type=int, default=100)
+    ap.add_argument("--num-knots", type=int, default=20)
+    ap.add_argument("--rtf", type=float, default=50.0, help="simulator real-time factor")
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("-o", "--output", default="bench/results/soak.json")
+    ap.add_argument("--readme", default="", help="write the '## Soak and faults (issue 7)' section into this file")
+    ap.add_argument("--render", default="", help="only rewrite the --readme section from this soak JSON (no run)")
+    args = ap.parse_args(argv)
+    if args.render:
+        r = json.loads(Path(args.render).read_text())
+        write_readme(Path(args.readme), markdown(r, r["command"]))
+        return 0
+    r = run_soak(args.plans, args.motions, num_knots=args.num_knots, rtf=args.rtf, seed=args.seed,
+                 log=lambda s: print(s, flush=True))
+    command = "nice -n 10 .venv/bin/python bench/soak.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    r["command"] = command
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(r, indent=2) + "\n")
+    print(json.dumps({k: r[k] for k in ("plans_answered", "plan_responses", "motion_results", "plan_latency_s",
+                                        "motion_latency_s", "rss_growth_mb_start_to_end", "threads_start_end",
+                                        "fds_start_end", "wall_s")}))
+    if args.readme:
+        write_readme(Path(args.readme), markdown(r, command))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""Short soak (issue 7): 40 plans through the planner node and 5 closed-loop motions in this process.
+
+The long version is the benchmark command ``bench/soak.py`` (500 plans + 100 motions, figures in
+bench/README.md). Here: every plan is answered, no RSS growth beyond a generous bound between the
+second quarter of the plans and the end, no leaked Python threads, OS threads or file descriptors.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from ros_helpers import hard_timeout
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _soak_module():
+    spec = importlib.util.spec_from_file_location("bench_soak", ROOT / "bench" / "soak.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_short_soak_no_growth_no_leaks_all_answered():
+    soak = _soak_module()
+    with hard_timeout(100):
+        r = soak.run_soak(plans=40, motions=5, num_knots=20, rtf=50.0, seed=11)
+    assert r["plans_answered"] == 40, r["plan_responses"]
+    assert r["plan_responses"].get("1", 0) >= 36, (r["plan_responses"], r["plan_failure_examples"])
+    assert r["motion_results"].get("SUCCESS", 0) == 5, r["motion_results"]
+    s = r["samples"]
+    assert r["rss_growth_mb_q2_to_end"] < 50.0, s
+    assert s["end"]["python_threads"] == s["start"]["python_threads"], s
+    assert s["end"]["threads"] <= s["start"]["threads"] + 2, s  # small slack: DDS may start a helper lazily
+    assert s["end"]["fds"] <= s["start"]["fds"] + 2, s
+    # after the system closes, its threads and sockets are gone again
+    assert s["after_close"]["python_threads"] <= s["start"]["python_threads"], s
+    assert r["plan_latency_s"]["p99"] < 10.0
