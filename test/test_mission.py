@@ -72,7 +72,8 @@ def test_analysis_of_the_session_bag(flown, tmp_path):
         assert int(rows[key]["n"]) == len(values)
         assert float(rows[key]["mean_qp_iterations"]) == pytest.approx(np.mean(values))
     assert int(rows[("Obs_Seen", "cold")]["n"]) == 2 and int(rows[("Obs_Seen", "warm")]["n"]) == 2
-    assert int(rows[("Trans+RotOnly", "cold")]["n"]) == 2 and int(rows[("Trans+RotOnly", "warm")]["n"]) == 0
+    # S1 warm leg 0 is aborted by the injected loss: its plan may or may not have finished first
+    assert int(rows[("Trans+RotOnly", "cold")]["n"]) == 2 and int(rows[("Trans+RotOnly", "warm")]["n"]) <= 1
     assert report["aborted_legs"] == 1
     counts = report["topic_counts"]
     for topic in ("/loc/truth/pose", "/gnc/ekf", "/mob/motion/result", "/mission/event", "/rosout"):
