@@ -55,6 +55,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType, ParameterValu
 from rcl_interfaces.srv import ListParameters, SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -68,6 +69,10 @@ from planner_scp.node import LATCHED, LATCHED_SUB, REGISTER_TOPIC, RELIABLE, ZON
 from planner_scp.node_logic import GoalId, PlanResponse
 from planner_scp.problem import ProblemError, load_environment
 from planner_scp.segment import Segment
+
+#: loc/pose subscription: reliable, keep only the newest sample.
+LATEST_POSE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+                         history=HistoryPolicy.KEEP_LAST)
 
 TICK_PERIOD_S = 0.05
 FEEDBACK_PERIOD_S = 1.0
@@ -198,7 +203,9 @@ class ChoreographerNode(Node):
         self.create_subscription(Path, "mob/motion/goal", self._on_goal, RELIABLE)
         self.create_subscription(Header, "mob/motion/cancel", self._on_cancel, RELIABLE)
         self.create_subscription(KeyValue, REGISTER_TOPIC, self._on_register, LATCHED_SUB)
-        self.create_subscription(PoseStamped, "loc/pose", self._on_pose, RELIABLE)
+        # only the newest pose matters: a deep queue lets a busy executor judge a new goal (ALREADY_THERE,
+        # the plan's start) against a pose from before the last flight (seen at 50x real time in bench/soak.py)
+        self.create_subscription(PoseStamped, "loc/pose", self._on_pose, LATEST_POSE)
         self.create_timer(TICK_PERIOD_S, self._tick)
         self._publish_zones()
         self._set_state(MotionState.IDLE, "READY")
