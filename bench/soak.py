@@ -154,6 +154,7 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: 
     plan_fail_examples: list[str] = []
     motion_lat: list[float] = []
     motion_codes: dict[str, int] = {}
+    motion_fail_examples: list[str] = []
     t_begin = time.monotonic()
     with reserve_domain_id() as lease, SimSystem(
             domain_id=lease.domain_id, record=False, planner_params={"num_knots": num_knots},
@@ -186,9 +187,11 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: 
             target = MOTION_B if j % 2 else MOTION_A
             t1 = time.monotonic()
             try:
-                code, message, _ = system.move([target], timeout_s=motion_timeout_s)
+                code, message, values = system.move([target], timeout_s=motion_timeout_s)
             except TimeoutError:
-                code = -999
+                code, message, values = -999, "no motion result (timeout)", {}
+            if code != MotionResponse.SUCCESS and len(motion_fail_examples) < 5:
+                motion_fail_examples.append(f"#{j} {code}: {message[:160]} (plan {values.get('plan_response_name', '')})")
             motion_lat.append(time.monotonic() - t1)
             try:
                 name = MotionResponse(code).name
@@ -214,7 +217,7 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: 
         "plans": plans, "motions": motions, "num_knots": num_knots, "real_time_factor": rtf, "seed": seed,
         "plan_responses": plan_codes, "plan_failure_examples": plan_fail_examples,
         "plans_answered": sum(v for k, v in plan_codes.items() if k != "-999"),
-        "motion_results": motion_codes,
+        "motion_results": motion_codes, "motion_failure_examples": motion_fail_examples,
         "plan_latency_s_by_quarter": by_quarter(plan_lat), "plan_latency_s": percentiles(plan_lat),
         "motion_latency_s_by_quarter": by_quarter(motion_lat), "motion_latency_s": percentiles(motion_lat),
         "samples": samples,
@@ -277,16 +280,19 @@ def markdown(r: dict[str, Any], command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-#: Reading of the 500 + 100 run of 2026-12-13 (edit after a new run).
+#: Reading of the 500 + 100 runs of 2026-12-13 (edit after a new run).
 NOTES = """
-Notes on the 2026-12-13 run: no memory growth (+2.8 MB over 600 operations, flat after the first quarter), no
-leaked threads or descriptors (21 / 24 throughout; closing the system drops them to 6 / 9). Latency p50 stays
-0.22-0.31 s per quarter, but p90 rises from 0.47 s (Q1) to 0.74 s (Q4) and the p99/max outliers (up to 3.5 s) are
-scattered; the cases are seeded i.i.d. draws, so later plans are not harder, and other jobs shared the 2 CPUs (load
-~6) - one run cannot tell machine load from a real drift; rerun on a quiet machine before reading it as one. One of
-the 100 motions ended ALREADY_THERE instead of SUCCESS (not investigated; the soak records counts, not which one).
-The short version (`test/test_soak_short.py`, 40 plans + 5 motions) asserts all plans answered, < 50 MB RSS growth
-from the second quarter to the end and no leaked threads or descriptors.
+Notes (2026-12-13, 2 runs): no memory growth (+2.7 MB over 600 operations, flat after the first quarter), no leaked
+threads or descriptors (21 / 24 throughout; closing the system drops them to 6 / 9). Latency per quarter is stable in
+the run above (plan p50 0.19-0.23 s, p90 0.40-0.47 s; the p99/max outliers up to 1.5 s are scattered, not trending;
+other jobs shared the 2 CPUs, load ~5). The first run (before the fix below) showed plan p90 rising from 0.47 s (Q1)
+to 0.74 s (Q4) under load ~6; not reproduced, so read as machine load. The first run also found a bug: 1 of 100
+motions ended ALREADY_THERE instead of flying, because the choreographer judged the goal against a `loc/pose` queued
+from before the previous flight (the 50x pose stream outran its executor; lag up to 0.13 m at the result, 3 of 30
+back-to-back moves). Fixed (loc/pose subscribed keep-last 1; lag now <= 0.015 m); this run: 100/100 SUCCESS;
+regression test `test_back_to_back_motions_see_the_newest_pose`. The short version (`test/test_soak_short.py`,
+40 plans + 5 motions) asserts all plans answered, < 50 MB RSS growth from the second quarter to the end and no
+leaked threads or descriptors.
 """
 
 

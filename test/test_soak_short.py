@@ -37,3 +37,26 @@ def test_short_soak_no_growth_no_leaks_all_answered():
     # after the system closes, its threads and sockets are gone again
     assert s["after_close"]["python_threads"] <= s["start"]["python_threads"], s
     assert r["plan_latency_s"]["p99"] < 10.0
+
+
+def test_back_to_back_motions_see_the_newest_pose():
+    """At 50x real time the pose stream outruns a busy executor: the choreographer must judge each new goal
+    against the newest loc/pose (keep-last 1), not one queued from before the last flight, which turned the
+    next MOVE into a false ALREADY_THERE (3 of 30 back-to-back moves before the fix)."""
+    import numpy as np
+
+    from choreographer_sim.codes import MotionResponse
+    from choreographer_sim.system import SimSystem
+    from planner_scp.ros_env import reserve_domain_id
+
+    soak = _soak_module()
+    lags = []
+    with (hard_timeout(90), reserve_domain_id() as lease,
+          SimSystem(domain_id=lease.domain_id, record=False, planner_params={"num_knots": 20},
+                    simulator_params={"real_time_factor": 50.0, "telemetry_rate_hz": 5.0}) as system):
+        system.wait_ready()
+        for j in range(1, 13):
+            code, message, _ = system.move([soak.MOTION_B if j % 2 else soak.MOTION_A], timeout_s=60)
+            assert code == MotionResponse.SUCCESS, (j, message)
+            lags.append(float(np.linalg.norm(system.choreographer.current_pose()[0] - system.simulator.truth()[0:3])))
+    assert max(lags) < 0.05, lags  # the already-there tolerance (tolerance_pos)
