@@ -55,7 +55,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from planner_scp.learning.train import TrainConfig, train
 
     config = TrainConfig(seed=args.seed, epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
-                         patience=args.patience, weight_decay=args.weight_decay, prior=not args.no_prior)
+                         patience=args.patience, weight_decay=args.weight_decay, prior=not args.no_prior,
+                         relative_inputs=args.relative_inputs)
     result = train(args.datasets, args.output, config, progress=not args.quiet)
     print(json.dumps(result.metrics, indent=1))
     return 0
@@ -108,6 +109,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--weight-decay", type=float, default=0.0)
     t.add_argument("--no-prior", action="store_true",
                    help="learn the coefficients themselves, not the residual from the analytic rest-to-rest guess")
+    t.add_argument("--relative-inputs", action="store_true",
+                   help="give the network goal and obstacle positions relative to the start (default: as encoded)")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=_cmd_train)
 

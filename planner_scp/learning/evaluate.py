@@ -6,7 +6,8 @@ training set does not use) the same worker solves, in turn:
 * ``cold``   the straight-line guess (flight baseline);
 * ``warm``   the learned guess ``nn`` (the shipped model, or ``model=``);
 * ``oracle`` warm start from the problem's *own converged cold solution*: the best any warm
-  start can do with this solver (its first QP still starts from zero duals);
+  start can do with this solver (its first QP still starts from zero duals); only where cold
+  converged, so its comparison with cold is over those instances;
 * ``fit``    (optional) warm start from the cubic fit of that solution replayed like the network's
   output: the best any cubic predictor can do; the gap warm -> fit is the learning error, the gap
   fit -> oracle the cost of the cubic representation;
@@ -136,9 +137,10 @@ def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
         features, sign = encode(problem)
         if config.prior_baseline:
             row["prior"], _ = _run(problem, solver, trajectory_from_coefficients(problem, prior_coefficients(features), sign))
-        if config.oracle and cold.trajectory is not None:
+        converged = cold.solved and cold.trajectory is not None  # oracle and fit need a converged solution
+        if config.oracle and converged:
             row["oracle"], _ = _run(problem, solver, cold.trajectory)
-        if config.fit_oracle and cold.trajectory is not None:
+        if config.fit_oracle and converged:
             robot = problem.robot
             xn, un = to_normalised(cold.trajectory.x, cold.trajectory.u, problem.start.position, sign,
                                    problem.horizon_s, robot.mass, robot.inertia)

@@ -134,6 +134,26 @@ def _to_legendre(c: np.ndarray) -> np.ndarray:
     return np.einsum("kj,...dj->...dk", TO_LEGENDRE, c)
 
 
+INPUT_FRAMES = ("world", "start-relative")
+
+
+def network_inputs(features, frame: str):
+    """The 20 features as the network sees them (numpy array or torch tensor, (..., 20)).
+
+    ``world``: as encoded. ``start-relative``: the goal position and the obstacle centre are
+    given relative to the start position (``r1 - r0``, ``c - r0``; the start position itself
+    stays). Same information, but what shapes the trajectory -- the displacement and where the
+    obstacle sits along it -- becomes one input each instead of a difference the first layer has
+    to form, and it is the same in the 3-D JEM and on the granite table.
+    """
+    if frame == "world":
+        return features
+    out = features.clone() if isinstance(features, torch.Tensor) else np.array(features, dtype=float)
+    out[..., 7:10] = features[..., 7:10] - features[..., 0:3]
+    out[..., 14:17] = features[..., 14:17] - features[..., 0:3]
+    return out
+
+
 @dataclass
 class WarmStartModel:
     """Network plus normalisation plus metadata; what training writes and the warm start loads."""
@@ -142,17 +162,20 @@ class WarmStartModel:
     norm: Normalisation
     metadata: dict[str, Any] = field(default_factory=dict)
     prior: str | None = PRIOR_NAME  # the network predicts the residual from this analytic guess
+    input_frame: str = "world"  # see network_inputs
 
     def __post_init__(self) -> None:
         if self.prior not in (None, PRIOR_NAME):
             raise ValueError(f"unknown output prior {self.prior!r} (known: {PRIOR_NAME})")
+        if self.input_frame not in INPUT_FRAMES:
+            raise ValueError(f"unknown input frame {self.input_frame!r} (known: {', '.join(INPUT_FRAMES)})")
         self.net.eval()
         self._in_mean = torch.as_tensor(self.norm.input_mean, dtype=torch.float32)
         self._in_std = torch.as_tensor(self.norm.input_std, dtype=torch.float32)
 
     def predict_normalised(self, features: torch.Tensor) -> torch.Tensor:
         """Normalised outputs for raw features (used by training's evaluation, differentiable)."""
-        return self.net((features - self._in_mean) / self._in_std)
+        return self.net((network_inputs(features, self.input_frame) - self._in_mean) / self._in_std)
 
     def predict(self, features: np.ndarray) -> np.ndarray:
         """Coefficients (..., 76) in target units for features (..., 20)."""
@@ -181,7 +204,7 @@ class WarmStartModel:
             "format": FORMAT,
             "architecture": {"class": "WarmStartMLP", "sizes": list(self.net.sizes), "activation": "relu",
                              "init": "he-uniform weights, zero biases"},
-            "inputs": {"names": list(FEATURE_NAMES), "no_obstacle": NO_OBSTACLE,
+            "inputs": {"names": list(FEATURE_NAMES), "no_obstacle": NO_OBSTACLE, "frame": self.input_frame,
                        "note": "start q sign: qw >= 0; goal q sign: q0 . q1 >= 0; see planner_scp.learning.features"},
             "outputs": {"layout": polyfit.COEFFICIENT_LAYOUT,
                         "units": "r - r0, v T, s q, w T, F T^2 / m, M T^2 / J (planner_scp.learning.targets)",
@@ -212,7 +235,8 @@ class WarmStartModel:
         state = torch.load(pt, map_location="cpu", weights_only=True)
         net.load_state_dict(state)
         prior = meta.get("outputs", {}).get("prior")
-        return WarmStartModel(net, Normalisation.from_dict(meta["normalisation"]), meta, prior)
+        frame = meta.get("inputs", {}).get("frame", "world")
+        return WarmStartModel(net, Normalisation.from_dict(meta["normalisation"]), meta, prior, frame)
 
 
 def _atomic(path: Path, write, binary: bool = True) -> None:

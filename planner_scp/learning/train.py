@@ -27,7 +27,7 @@ import torch
 
 from planner_scp.learning import polyfit
 from planner_scp.learning.dataset import Dataset, load
-from planner_scp.learning.model import Normalisation, WarmStartMLP, WarmStartModel
+from planner_scp.learning.model import Normalisation, WarmStartMLP, WarmStartModel, network_inputs
 from planner_scp.learning.targets import PRIOR_NAME, from_normalised, prior_coefficients, to_normalised
 from planner_scp.learning.warm_start import fix_endpoints
 from planner_scp.quaternion import angle_between, normalize, slerp
@@ -49,6 +49,7 @@ class TrainConfig:
     test_fraction: float = 0.1
     threads: int = 0  # torch intra-op threads for training (0: torch's default)
     prior: bool = True  # learn the residual from the analytic rest-to-rest guess (targets.prior_coefficients)
+    relative_inputs: bool = False  # goal and obstacle relative to the start (model.network_inputs; tried: no gain)
 
 
 @dataclass
@@ -135,8 +136,9 @@ def fit_model(inputs: np.ndarray, targets: np.ndarray, split: dict[str, np.ndarr
     prior = PRIOR_NAME if config.prior else None
     if prior:
         targets = targets - prior_coefficients(inputs)  # the network learns the residual
-    norm = Normalisation.fit(inputs[tr], targets[tr])
-    model = WarmStartModel(WarmStartMLP(), norm, prior=prior)
+    frame = "start-relative" if config.relative_inputs else "world"
+    norm = Normalisation.fit(network_inputs(inputs[tr], frame), targets[tr])
+    model = WarmStartModel(WarmStartMLP(), norm, prior=prior, input_frame=frame)
     to_t = lambda a: torch.as_tensor(a, dtype=torch.float32)
     x_tr, x_va = to_t(inputs[tr]), to_t(inputs[va])
     y_tr = to_t(norm.normalise_outputs(targets[tr]))

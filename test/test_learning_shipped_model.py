@@ -1,0 +1,68 @@
+"""The trained model shipped in planner_scp/models: loads safely, warm-starts GuSTO to convergence."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from planner_scp.learning.sampler import sample_problem
+from planner_scp.resources import models_dir
+
+DEFAULT = models_dir() / "default"
+pytestmark = pytest.mark.skipif(not DEFAULT.with_suffix(".pt").exists(), reason="no shipped model")
+
+
+def test_shipped_model_files_are_plain_tensors_and_documented():
+    import torch
+
+    state = torch.load(DEFAULT.with_suffix(".pt"), weights_only=True)  # refuses pickled code
+    assert all(isinstance(v, torch.Tensor) for v in state.values())
+    meta = json.loads(DEFAULT.with_suffix(".json").read_text())
+    assert meta["architecture"]["sizes"] == [20, 256, 512, 256, 76]
+    assert len(meta["inputs"]["names"]) == 20 and "no_obstacle" in meta["inputs"]
+    assert meta["dataset"]["manifest_sha256"] and meta["metrics"]["rows"]["train"] > 1000
+    assert DEFAULT.with_suffix(".pt").stat().st_size < 5 * 2 ** 20
+
+
+def test_nn_guess_fits_any_grid_and_converges():
+    from planner_scp.gusto import plan
+    from planner_scp.learning.warm_start import load_cached, nn_guess
+    from planner_scp.quaternion import angle_between
+
+    model = load_cached()
+    import torch
+
+    assert torch.get_num_threads() == 1
+    for n, horizon in ((40, None), (23, 60.0)):
+        p = sample_problem("iss", "Trans+RotOnly", 31337, 0, num_knots=n).problem
+        if horizon is not None:
+            from dataclasses import replace
+
+            p = replace(p, horizon_s=horizon)
+        guess = nn_guess(p)
+        assert guess.x.shape == (n + 1, 13) and guess.u.shape == (n, 6) and np.allclose(guess.t, p.times)
+        assert np.allclose(guess.x[0], p.start.as_vector())
+        assert np.allclose(guess.x[-1, 0:3], p.goal.position) and np.allclose(guess.x[-1, 3:6], 0)
+        assert float(angle_between(guess.x[-1, 6:10], p.goal.orientation)) < 1e-9
+        assert np.allclose(np.linalg.norm(guess.x[:, 6:10], axis=1), 1.0)
+        result = plan(p, initial_guess="nn")
+        assert result.initial_guess == "nn" and result.solved, result.message
+    features = np.zeros((1, 20))
+    t0 = time.perf_counter()
+    for _ in range(20):
+        model.predict(features)
+    assert (time.perf_counter() - t0) / 20 < 0.02  # the bench (bench/learning) measures the 2 ms budget
+
+
+def test_granite_and_obstacle_warm_starts_converge():
+    from planner_scp.gusto import plan
+
+    for env, cat in (("granite", "Trans+RotOnly"), ("iss", "Obs_Seen")):
+        p = sample_problem(env, cat, 31337, 1, num_knots=30).problem
+        result = plan(p, initial_guess="nn")
+        assert result.solved, f"{env}/{cat}: {result.message}"
+        if env == "granite":  # the guess respects the plane
+            assert np.allclose(result.initial_trajectory.x[:, 2], p.environment.plane_z)
