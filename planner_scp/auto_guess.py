@@ -1,7 +1,8 @@
 """The ``auto`` initial guess: score several candidates cheaply before the first QP, start from the best.
 
 Candidates: the learned warm start (``nn``, when a model is available and its input is not
-out-of-distribution), the geometric path around the obstacles, and the cold straight line.
+out-of-distribution by :mod:`planner_scp.learning.ood`), the geometric path around the obstacles,
+and the cold straight line.
 Each is scored on what makes GuSTO's first iterations expensive, all in the QP's scaled units:
 
 * collision depth: summed keep-out violation ``max(d_safe - sd, 0)`` over knots and boxes;
@@ -69,6 +70,11 @@ def candidates(problem: PlanProblem) -> list[tuple[str, Trajectory]]:
         from planner_scp.learning.warm_start import learned_candidate
     except ImportError:
         return out
+    from planner_scp.learning.ood import default_detector
+
+    detector = default_detector()
+    if detector is not None and detector.is_ood(problem):
+        return out  # the network was not trained for this input: its guess is not a candidate
     learned = learned_candidate(problem)
     if learned is not None:
         out.insert(0, ("nn", learned))

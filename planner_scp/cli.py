@@ -19,6 +19,7 @@ from planner_scp.problem import ProblemError
 #: modules that add subcommands (imported lazily; a missing optional dependency only hides them)
 BUILTIN_SUBCOMMANDS = (
     "planner_scp.learning.cli",
+    "planner_scp.learning.ood",
     "choreographer_sim.cli",
 )
 
