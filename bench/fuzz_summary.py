@@ -10,6 +10,8 @@ Re-runs the generators the fuzz tests use, a fixed number of times, and counts o
   into ``problem_from_dict``: loaded / ProblemError naming a field / any other exception (crash);
 * ``file_bytes``: arbitrary bytes as a problem file into ``load_problem``;
 * ``solver_overrides``: arbitrary ``solver:`` mappings into ``GustoConfig.with_overrides``;
+* ``planner_parameter_updates`` / ``choreographer_parameter_updates``: arbitrary ROS-typed values for the
+  nodes' parameters into their validators (an accepted planner set must also build its settings and solver config);
 * ``plan_calls``: ``plan()`` on sampled problems with random small iteration limits (status by value).
 
     nice -n 10 .venv/bin/python bench/fuzz_summary.py --node-goals 200 --examples 400 -o bench/results/fuzz.json
@@ -126,11 +128,48 @@ def hypothesis_counts(examples: int) -> dict[str, Any]:
         except Exception as exc:  # noqa: BLE001
             c3[f"crash {type(exc).__name__}"] += 1
 
+    from choreographer_sim import motion
+    from planner_scp import node_logic
+
+    ros_values = st.one_of(st.booleans(), st.integers(-10**7, 10**7), st.floats(allow_nan=True, allow_infinity=True),
+                           st.text(max_size=8), st.sampled_from(["cold", "nn", "auto", "fixed", "iss", "granite", ""]),
+                           st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=7))
+    c4 = counter("planner_parameter_updates")
+
+    @seed(7)
+    @cfg
+    @given(st.dictionaries(st.sampled_from([*node_logic.PARAMETERS, "nonsense"]), ros_values, min_size=1, max_size=3))
+    def planner_params(values: dict) -> None:
+        try:
+            reasons = [r for n, v in values.items() if (r := node_logic.validate_parameter(n, v))]
+            if reasons:
+                c4["rejected_with_reason"] += 1
+                return
+            node_logic.PlannerSettings.from_parameters(values).gusto_config()  # an accepted set must plan
+            c4["accepted"] += 1
+        except ProblemError:
+            c4["rejected_by_settings"] += 1
+        except Exception as exc:  # noqa: BLE001
+            c4[f"crash {type(exc).__name__}"] += 1
+
+    c5 = counter("choreographer_parameter_updates")
+
+    @seed(7)
+    @cfg
+    @given(st.sampled_from([*motion.PARAMETERS, "nonsense"]), ros_values)
+    def chor_params(name: str, value: Any) -> None:
+        try:
+            c5["accepted" if motion.validate_parameter(name, value) is None else "rejected_with_reason"] += 1
+        except Exception as exc:  # noqa: BLE001
+            c5[f"crash {type(exc).__name__}"] += 1
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         dicts()
         blobs()
         overrides()
+        planner_params()
+        chor_params()
     return {k: dict(sorted(v.items())) for k, v in out.items()}
 
 

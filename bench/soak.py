@@ -275,6 +275,10 @@ def markdown(r: dict[str, Any], command: str) -> str:
                    "almost never draws a loadable problem; the accepted path is fuzzed by "
                    "`test_plausible_problems_validate_consistently`, not counted here)"),
                   f"- problem-file bytes: {f['file_bytes']}; solver overrides: {f['solver_overrides']}",
+                  (f"- parameter updates (the validators the planner and choreographer nodes call, in-process, not over "
+                   f"the SetParameters service; an accepted planner "
+                   f"set must also build its settings): planner {f.get('planner_parameter_updates', {})}, "
+                   f"choreographer {f.get('choreographer_parameter_updates', {})}"),
                   f"- `plan()` on sampled problems with 1-5 SCP iterations: {f['plan_calls']['statuses']}", "",
                   "Reproduce:", "", "```", f["command"], "```", ""]
     return "\n".join(lines) + "\n"
