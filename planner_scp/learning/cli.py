@@ -70,7 +70,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                         per_category=args.per_category,
                         seed=args.seed, num_knots=args.num_knots, model=args.model, solver=dict(args.set or []),
                         oracle=not args.no_oracle, fit_oracle=not args.no_diagnostics,
-                        prior_baseline=not args.no_diagnostics)
+                        prior_baseline=not args.no_diagnostics, shard_size=args.shard_size)
     report = evaluate(args.output, config, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet)
     print(report.markdown)
     return 0
@@ -128,6 +128,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--no-oracle", action="store_true", help="skip the oracle row")
     e.add_argument("--no-diagnostics", action="store_true",
                    help="skip the 'fit' (cubic fit of the solution) and 'prior' (analytic guess) rows")
+    e.add_argument("--shard-size", type=int, default=5, help="problems per resumable row file (default 5)")
     e.add_argument("--jobs", type=int, default=-1)
     e.add_argument("--scheduler", help="Dask scheduler address (tcp://...)")
     e.add_argument("--set", action="append", type=_override, metavar="NAME=VALUE", help="GustoConfig override")
