@@ -71,7 +71,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                         seed=args.seed, num_knots=args.num_knots, model=args.model, solver=dict(args.set or []),
                         oracle=not args.no_oracle, fit_oracle=not args.no_diagnostics,
                         prior_baseline=not args.no_diagnostics, shard_size=args.shard_size)
-    report = evaluate(args.output, config, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet)
+    report = evaluate(args.output, config, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet,
+                      report_only=args.report_only)
     print(report.markdown)
     return 0
 
@@ -129,6 +130,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--no-diagnostics", action="store_true",
                    help="skip the 'fit' (cubic fit of the solution) and 'prior' (analytic guess) rows")
     e.add_argument("--shard-size", type=int, default=5, help="problems per resumable row file (default 5)")
+    e.add_argument("--report-only", action="store_true", help="solve nothing; rebuild the tables from the rows on disk")
     e.add_argument("--jobs", type=int, default=-1)
     e.add_argument("--scheduler", help="Dask scheduler address (tcp://...)")
     e.add_argument("--set", action="append", type=_override, metavar="NAME=VALUE", help="GustoConfig override")

@@ -407,8 +407,12 @@ def load_rows(directory: str | Path) -> list[dict]:
 
 
 def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int = -1, scheduler: str | None = None,
-             progress: bool = True) -> EvalReport:
-    """Run (or resume) the evaluation into ``directory``; returns the summary and its Markdown table."""
+             progress: bool = True, report_only: bool = False) -> EvalReport:
+    """Run (or resume) the evaluation into ``directory``; returns the summary and its Markdown table.
+
+    ``report_only``: solve nothing, rebuild the summary from the rows already on disk (e.g. of a
+    long N = 800 run stopped early; the table then states how many instances each group has).
+    """
     config = config or EvalConfig()
     directory = Path(directory)
     (directory / "rows").mkdir(parents=True, exist_ok=True)
@@ -425,10 +429,11 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
         if any(old["config"].get(k) != settings["config"].get(k) for k in keep) or old["weights_sha256"] != meta["weights_sha256"]:
             raise ValueError(f"{directory} holds an evaluation with other settings or another model; use a new directory")
     _atomic_text(cfg_path, json.dumps(settings, indent=1, sort_keys=True))
+    # index-major order: a run stopped early (or --report-only on a partial run) stays balanced across groups
     tasks = [EvalTask(env, cat, s, min(s + config.shard_size, config.per_category))
-             for cat in config.categories for env in config.environments
-             for s in range(0, config.per_category, config.shard_size)]
-    todo = [t for t in tasks if not (directory / "rows" / t.filename).exists()]
+             for s in range(0, config.per_category, config.shard_size)
+             for cat in config.categories for env in config.environments]
+    todo = [] if report_only else [t for t in tasks if not (directory / "rows" / t.filename).exists()]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -448,6 +453,8 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
     wanted = {(t.environment, t.category) for t in tasks}
     rows = [r for r in load_rows(directory) if (r["environment"], r["category"]) in wanted
             and r["index"] < config.per_category]
+    if not rows:
+        raise FileNotFoundError(f"no evaluation rows in {directory / 'rows'}")
     summary = summarise(rows, config)
     import planner_scp
 
