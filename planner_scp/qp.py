@@ -6,7 +6,7 @@ scale, velocities by ``v_max``, rates by ``w_max``, forces by ``F_max``, moments
 
 Constraint blocks (rows of ``A``; ``l <= A z <= u``):
 
-* bounds   identity on x and u: initial state, keep-in box shrunk by the robot radius, terminal
+* bounds   identity on x and u: initial state, keep-in box shrunk by the robot radius + 1 cm, terminal
            position box, zero terminal velocity and rate, planar fixes, per-axis limits;
 * dynamics ``x_{k+1} = psi_k + Ad_k (x_k - xr_k) + Bd_k (u_k - ur_k)`` (hard);
 * terminal ``||r_N - r_goal|| <= delta`` as a 26-face polytope inscribed in the ball
@@ -40,6 +40,9 @@ from planner_scp.problem import PlanProblem
 from planner_scp.quaternion import conjugate, left_matrix
 
 INF = 1e30
+#: distance kept from the keep-in walls beyond the robot radius (relaxed where the start or goal is
+#: closer): a plan that touches the wall exactly fails a validator that resamples it (choreographer)
+KEEPIN_MARGIN = 0.01
 #: unit of the keep-out slack: the penalty is omega per KEEPOUT_SCALE metres of violation per knot,
 #: so that omega_0 already makes the exact penalty exact for clearances of centimetres
 KEEPOUT_SCALE = 0.1
@@ -338,7 +341,9 @@ class ConvexSubproblem:
         xlo = np.full((N + 1, NX), -np.inf)
         xhi = np.full((N + 1, NX), np.inf)
         keep = env.keep_in
-        xlo[1:, R], xhi[1:, R] = keep.lo + pb.robot_radius, keep.hi - pb.robot_radius
+        ends = np.stack([pb.start.position, pb.goal.position])
+        xlo[1:, R] = np.minimum(keep.lo + pb.robot_radius + KEEPIN_MARGIN, ends.min(axis=0))
+        xhi[1:, R] = np.maximum(keep.hi - pb.robot_radius - KEEPIN_MARGIN, ends.max(axis=0))
         xlo[1:, V], xhi[1:, V] = -lim.v_max, lim.v_max
         xlo[1:, Q], xhi[1:, Q] = -1.0, 1.0
         xlo[1:, W], xhi[1:, W] = -lim.w_max, lim.w_max
