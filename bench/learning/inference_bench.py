@@ -6,7 +6,9 @@ Measures, for the shipped model (or ``--model``), batch-1 calls of
 * ``guess``: the whole ``nn`` initial guess: features, MLP, replay on the plan's grid, units,
   endpoint fix and clipping -- what ``plan(..., initial_guess="nn")`` adds before its first QP;
 
-at N = 40 and N = 800, over many sampled problems, after a warm-up. Writes JSON next to this file.
+at N = 40 and N = 800, over many sampled problems, after a warm-up; wall time and, for the guess,
+the thread's CPU time (which excludes preemption by other processes on a loaded machine: the
+wall-time tail is scheduling, not work). Writes JSON next to this file.
 
     PYTHONPATH=. .venv/bin/python bench/learning/inference_bench.py [--model PREFIX] [--repeats 2000]
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -49,17 +52,21 @@ def main() -> None:
         feats = [encode(p)[0] for p in problems]
         for p in problems[:10]:
             predict(p, model)
-        mlp, guess = [], []
+        mlp, guess, guess_cpu = [], [], []
         for k in range(args.repeats):
             p, f = problems[k % len(problems)], feats[k % len(feats)]
             t0 = time.perf_counter()
             model.predict(f)
             t1 = time.perf_counter()
+            c1 = time.thread_time()
             predict(p, model)
+            c2 = time.thread_time()
             t2 = time.perf_counter()
             mlp.append(t1 - t0)
             guess.append(t2 - t1)
-        results[f"N={n}"] = {"mlp": _stats(mlp), "guess": _stats(guess)}
+            guess_cpu.append(c2 - c1)
+        results[f"N={n}"] = {"mlp": _stats(mlp), "guess": _stats(guess), "guess_thread_cpu": _stats(guess_cpu)}
+    results["load_average_1min_at_end"] = os.getloadavg()[0]
     Path(args.output).write_text(json.dumps(results, indent=1) + "\n")
     print(json.dumps(results, indent=1))
 
