@@ -11,7 +11,7 @@ Each iteration solves the convexified problem about the reference, then:
 
 Converged when an accepted candidate with ``g_bar <= eps`` passes the independent feasibility
 check and either its step is below ``convergence_tolerance`` or (flat optimum, e.g. nearly free
-moments; this test needs a QP solved to OSQP's tolerance) its cost changed by less
+moments, or QPs that stop at OSQP's iteration cap at large N) its cost changed by less
 than ``cost_tolerance`` relative to the previous accepted iterate while its summed true-dynamics
 defect ``sum_k |psi(x_k,u_k) - x_{k+1}|`` (a bound on what an open-loop rollout drifts) is below
 ``dynamics_tolerance``.
@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from planner_scp.collision import linearize_keepouts
-from planner_scp.dynamics import R, discretize
+from planner_scp.dynamics import Q, R, discretize
 from planner_scp.feasibility import check
 from planner_scp.guesses import resolve_guess
 from planner_scp.problem import PlanProblem, ProblemError
@@ -250,10 +250,10 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                 _record(callback, res, it, True, reason, rho, delta_used, omega_used, step, g_bar, cost, sol)
                 defect = float(np.sum(np.linalg.norm((discrete[0] - x[1:]) / xs, axis=1)))
                 flat = cost_change <= cfg.cost_tolerance * max(cost, 1e-9) and defect <= cfg.dynamics_tolerance
-                accurate = sol.status is QPStatus.SOLVED
                 small = step <= cfg.convergence_tolerance
-                if g_bar <= cfg.constraint_tolerance and (small or (flat and accurate)):
-                    report = check(problem, Trajectory(t=problem.times, x=x, u=u)) if cfg.check_feasibility else None
+                if g_bar <= cfg.constraint_tolerance and (small or flat):
+                    report = (check(problem, Trajectory(t=problem.times, x=unit_quaternions(x), u=u))
+                              if cfg.check_feasibility else None)
                     if report is None or report.feasible:
                         converged = True
                         break
@@ -275,7 +275,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
         else:
             qp.update_weights(delta, omega, lin)
         del t0
-    traj = Trajectory(t=problem.times, x=x_ref, u=u_ref)
+    traj = Trajectory(t=problem.times, x=unit_quaternions(x_ref), u=u_ref)
     res.trajectory = traj
     res.cost = control_cost(problem, u_ref)
     if converged:
@@ -292,6 +292,18 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     res.qp_time_s = qp_time
     res.solve_time_s = time.perf_counter() - t_start
     return res
+
+
+def unit_quaternions(x: np.ndarray) -> np.ndarray:
+    """States with each knot's quaternion renormalised (as the flight code does after each solve).
+
+    The QP enforces ``||q|| = 1`` only through the linearised kinematics, so an inexact ADMM solution
+    lets the norm drift; the attitude it represents is unchanged by the scaling, and because the
+    kinematics are linear in ``q`` the re-integrated motion is too.
+    """
+    out = np.array(x, dtype=float, copy=True)
+    out[:, Q] /= np.linalg.norm(out[:, Q], axis=1, keepdims=True)
+    return out
 
 
 def _accuracy_ratio(problem: PlanProblem, lin: Linearization, x: np.ndarray, u: np.ndarray, psi_true: np.ndarray,
