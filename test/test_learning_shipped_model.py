@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -66,3 +67,19 @@ def test_granite_and_obstacle_warm_starts_converge():
         assert result.solved, f"{env}/{cat}: {result.message}"
         if env == "granite":  # the guess respects the plane
             assert np.allclose(result.initial_trajectory.x[:, 2], p.environment.plane_z)
+
+
+def test_shipped_model_is_closer_to_real_solutions_than_cold():
+    """On the committed dataset sample (training data), predictions beat the straight line by far."""
+    from planner_scp.learning.dataset import load
+    from planner_scp.learning.train import build_targets, cold_errors, trajectory_errors
+    from planner_scp.learning.warm_start import load_cached
+
+    data = load(Path(__file__).parent / "data" / "learning_dataset_sample")
+    inputs, targets = build_targets(data)
+    fit = trajectory_errors(data, targets)
+    net = trajectory_errors(data, load_cached().predict(inputs))
+    cold = cold_errors(data)
+    assert fit["position_rms_m"] < 0.05 and fit["attitude_rms_rad"] < 0.05  # a cubic represents solutions well
+    assert net["position_rms_m"] < 0.5 * cold["position_rms_m"]
+    assert net["attitude_rms_rad"] < 0.7 * cold["attitude_rms_rad"]
