@@ -78,7 +78,7 @@ class PlanResult:
     def to_dict(self) -> dict[str, Any]:
         traj = self.trajectory
         init = self.initial_trajectory
-        return _finite({
+        return json_safe({
             "status": self.status.value,
             "message": self.message,
             "problem": self.problem_name,
@@ -111,14 +111,14 @@ class PlanResult:
         os.replace(tmp, path)
 
 
-def _finite(obj: Any) -> Any:
-    """JSON has no NaN/inf: write them as null."""
+def json_safe(obj: Any) -> Any:
+    """JSON has no NaN/inf: write them as null (recursively through dicts, lists and tuples)."""
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
     return obj
 
 

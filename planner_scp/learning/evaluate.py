@@ -42,6 +42,7 @@ import numpy as np
 
 from planner_scp.learning.dataset import SLUGS
 from planner_scp.learning.parallel import map_unordered
+from planner_scp.result import json_safe
 
 METHODS = ("cold", "warm", "prior", "fit", "oracle")
 METRICS = ("cost", "scp_iterations", "qp_iterations", "solve_time_s")
@@ -459,18 +460,10 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
     import planner_scp
 
     results = {"settings": settings, "package_version": planner_scp.__version__, **summary}
-    _atomic_text(directory / "results.json", json.dumps(_finite(results), indent=1))
+    _atomic_text(directory / "results.json", json.dumps(json_safe(results), indent=1))
     _write_csv(directory / "instances.csv", rows)
     text = markdown(summary, config, meta)
     _atomic_text(directory / "table.md", text)
     return EvalReport(directory, summary, text)
 
 
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
