@@ -8,7 +8,7 @@ Reproduce the shipped model and the committed figures::
     planner-scp dataset datasets/train-n40                       # ~13,000 cold solves, all cores
     planner-scp train datasets/train-n40 -o planner_scp/models/default
     planner-scp evaluate -o bench/learning/n40 --per-category 100
-    planner-scp evaluate -o bench/learning/n800 --num-knots 800 --per-category 8
+    planner-scp evaluate -o bench/learning/n800 --num-knots 800 --per-category 10 --shard-size 1
 """
 
 from __future__ import annotations
