@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -13,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from planner_scp.atomic import atomic_open
 from planner_scp.trajectory import Trajectory
 
 
@@ -105,10 +104,8 @@ class PlanResult:
         """Write the solution file atomically (a crash never leaves half a file)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
+        with atomic_open(path, "w") as fh:
             json.dump(self.to_dict(), fh, indent=1)
-        os.replace(tmp, path)
 
 
 def json_safe(obj: Any) -> Any:

@@ -20,6 +20,8 @@ def test_solve_writes_solution_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("solved:")
     sol = json.loads(out.read_text())
+    assert out.stat().st_mode & 0o777 == 0o644  # an ordinary file, not mkstemp's private 0600
+    assert not list(tmp_path.glob(".*.tmp"))
     assert sol["status"] == "solved" and sol["initial_guess"] == "cold"
     assert len(sol["t"]) == 31 and len(sol["x"]) == 31 and len(sol["x"][0]) == 13 and len(sol["u"]) == 30
     assert sol["qp_iterations"] >= sol["scp_iterations"] >= 1

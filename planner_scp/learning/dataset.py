@@ -40,8 +40,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import time
 import zipfile
 from collections.abc import Callable, Sequence
@@ -51,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from planner_scp.atomic import atomic_open
 from planner_scp.learning.parallel import map_unordered
 
 FORMAT = "planner_scp.dataset/1"
@@ -167,19 +166,8 @@ def solve_shard(task: ShardTask, seed: int, num_knots: int, solver: dict[str, An
 
 def write_shard(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write a shard atomically: a crash or kill leaves either the whole file or none."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb", durable=True) as fh:
+        np.savez_compressed(fh, **arrays)
 
 
 def read_shard(path: Path) -> dict[str, np.ndarray]:
@@ -249,11 +237,8 @@ def _comparable(manifest: dict[str, Any]) -> dict[str, Any]:
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
+    with atomic_open(path, "w") as fh:
         json.dump(data, fh, indent=1, sort_keys=True)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 def _prepare(directory: Path, spec: DatasetSpec) -> dict[str, Any]:

@@ -31,8 +31,6 @@ import csv
 import hashlib
 import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -40,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from planner_scp.atomic import atomic_open
 from planner_scp.learning.dataset import SLUGS
 from planner_scp.learning.parallel import map_unordered
 from planner_scp.result import json_safe
@@ -353,11 +352,8 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
 # ----------------------------------------------------------------------------- driver
 
 def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
+    with atomic_open(path, "w") as fh:
         fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 def _model_meta(config: EvalConfig) -> dict[str, Any]:
@@ -386,8 +382,7 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     cols = ["environment", "category", "index", "horizon_s", "guess_time_s"]
     fields_ = ["status", "cost", "scp_iterations", "qp_iterations", "first_qp_iterations", "solve_time_s"]
     header = cols + [f"{m}_{f}" for m in METHODS for f in fields_]
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", newline="") as fh:
+    with atomic_open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for r in rows:
@@ -396,8 +391,6 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
                 run = r.get(m) or {}
                 out += [run.get(f, "") for f in fields_]
             w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in out])
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 def load_rows(directory: str | Path) -> list[dict]:

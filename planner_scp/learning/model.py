@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from planner_scp.atomic import atomic_open
 from planner_scp.learning import polyfit
 from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE, NUM_FEATURES
 from planner_scp.learning.targets import PRIOR_NAME, prior_coefficients
@@ -240,13 +239,5 @@ class WarmStartModel:
 
 
 def _atomic(path: Path, write, binary: bool = True) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb" if binary else "w") as fh:
-            write(fh)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb" if binary else "w") as fh:
+        write(fh)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner_scp.atomic import atomic_open
 from planner_scp.learning.features import encode
 from planner_scp.problem import PlanProblem
 
@@ -78,9 +79,8 @@ class OODDetectorSet:
             arrays.update({f"{env}/reference": d.reference.astype(np.float32), f"{env}/mean": d.mean,
                            f"{env}/scale": d.scale, f"{env}/threshold": np.array(d.threshold),
                            f"{env}/k": np.array(d.k), f"{env}/quantile": np.array(d.quantile)})
-        tmp = path.with_name(path.stem + ".tmp.npz")
-        np.savez_compressed(tmp, **arrays)
-        tmp.replace(path)
+        with atomic_open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
 
     @staticmethod
     def load(path: str | Path) -> OODDetectorSet:
