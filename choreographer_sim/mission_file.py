@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from planner_scp.problem import Box, Environment, ProblemError, State, load_environment
+from planner_scp.problem import Box, Environment, ProblemError, State, load_environment, read_mapping
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
 MODES = ("cold", "warm")
@@ -222,13 +222,9 @@ def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
 
 
 def load_mission(path: str | Path) -> Mission:
-    import yaml
-
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise MissionError("mission", f"cannot read {path}: {exc.strerror}") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise MissionError("mission", f"{path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+        data = read_mapping(path, "mission")
+    except ProblemError as exc:
+        raise MissionError(exc.field, exc.reason) from None
     return mission_from_dict(data, source=str(path))

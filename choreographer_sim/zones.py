@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from planner_scp.problem import Box, ProblemError, load_environment
+from planner_scp.problem import Box, ProblemError, load_environment, read_mapping
 
 
 @dataclass(frozen=True)
@@ -60,17 +60,8 @@ def _boxes(items: Any, kind: str, source: str) -> tuple[list[Box], list[str]]:
 
 def load_zones(path: str | Path) -> ZoneSet:
     """Zones from a YAML zone file (see the module docstring); ProblemError names a bad entry."""
-    import yaml
-
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ProblemError("zones_file", f"cannot read {path}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ProblemError("zones_file", f"{path} is not valid YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(data, Mapping):
-        raise ProblemError("zones_file", f"{path} must hold a mapping with keepin / keepout lists")
+    data = read_mapping(path, "zones_file")
     unknown = set(data) - {"keepin", "keepout"}
     if unknown:
         raise ProblemError(f"{path.name}.{min(unknown)}", "unknown key (known: keepin, keepout)")

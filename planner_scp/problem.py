@@ -423,12 +423,14 @@ def load_environment(name_or_path: str | Path) -> Environment:
         if not path.exists():
             known = sorted(p.stem for p in path.parent.glob("*.yaml"))
             raise ProblemError("environment", f"unknown environment '{key}' (known: {', '.join(known)})")
-    env = environment_from_dict(_read_mapping(path, "environment"), source=path.stem)
+    env = environment_from_dict(read_mapping(path, "environment"), source=path.stem)
     _ENV_CACHE[key] = env
     return env
 
 
-def _read_mapping(path: Path, field_name: str) -> Mapping[str, Any]:
+def read_mapping(path: str | Path, field_name: str) -> Mapping[str, Any]:
+    """The top-level mapping of a YAML or JSON file; ProblemError(field_name) if unreadable,
+    not UTF-8, malformed or not a mapping. Problem, environment, zone and mission files use it."""
     try:
         text = Path(path).read_text()
     except OSError as exc:
@@ -518,4 +520,4 @@ def problem_from_dict(data: Mapping[str, Any]) -> PlanProblem:
 
 def load_problem(path: str | Path) -> PlanProblem:
     """Load and validate a problem file (YAML or JSON)."""
-    return problem_from_dict(_read_mapping(Path(path), "problem"))
+    return problem_from_dict(read_mapping(Path(path), "problem"))

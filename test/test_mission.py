@@ -120,3 +120,20 @@ def test_shipped_missions_validate():
     assert {t.category for t in iss.trajectories} == {"TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD"}
     granite = load_mission(ROOT / "config" / "missions" / "granite_session.yaml")
     assert granite.environment.planar
+
+
+def test_unreadable_mission_and_zone_files_name_the_field(tmp_path):
+    from choreographer_sim.zones import load_zones
+    from planner_scp.problem import ProblemError
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(b"\x80\x81 not text")
+    with pytest.raises(MissionError, match="not a UTF-8 text file") as err:
+        load_mission(bad)
+    assert err.value.field == "mission"
+    with pytest.raises(ProblemError, match="not a UTF-8 text file") as err2:
+        load_zones(bad)
+    assert err2.value.field == "zones_file"
+    bad.write_text("- just\n- a list\n")
+    with pytest.raises(MissionError, match="mapping"):
+        load_mission(bad)
