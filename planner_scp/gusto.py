@@ -197,7 +197,6 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     qp_time = qp.osqp_time_s
     qp.osqp_time_s = 0.0
     xs = qp.scaling.x_scale
-    length = qp.scaling.length
     accepted_any = False
     converged = False
     status, message = PlanStatus.MAX_ITERATIONS, f"no convergence within {cfg.max_iterations} SCP iterations"
@@ -232,7 +231,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
         rho = math.nan
         if step <= delta * (1 + cfg.trust_region_tolerance):
             discrete = discretize(x[:-1], u, problem.dt, problem.robot)
-            rho = _accuracy_ratio(problem, lin, x, u, discrete[0], viol, omega, xs, length, qp.cost_scale, cost)
+            rho = _accuracy_ratio(problem, lin, x, u, discrete[0], viol, omega, xs, qp.cost_scale, cost)
             if rho > cfg.rho_1:
                 reason, accepted = "accuracy", False
                 delta_used, delta = delta, cfg.beta_fail * delta
@@ -269,12 +268,10 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             status, message = PlanStatus.FAILED, (f"penalty weight omega exceeded omega_max = {cfg.penalty_max:g} after "
                                                   f"{it} SCP iterations (keep-out violation {g_ref:.3g} m)")
             break
-        t0 = time.perf_counter()
         if accepted:
             qp.update(lin, delta, omega)
         else:
             qp.update_weights(delta, omega, lin)
-        del t0
     traj = Trajectory(t=problem.times, x=unit_quaternions(x_ref), u=u_ref)
     res.trajectory = traj
     res.cost = control_cost(problem, u_ref)
@@ -307,7 +304,7 @@ def unit_quaternions(x: np.ndarray) -> np.ndarray:
 
 
 def _accuracy_ratio(problem: PlanProblem, lin: Linearization, x: np.ndarray, u: np.ndarray, psi_true: np.ndarray,
-                    viol_true: np.ndarray, omega: float, xs: np.ndarray, length: float, cost_scale: float,
+                    viol_true: np.ndarray, omega: float, xs: np.ndarray, cost_scale: float,
                     cost: float) -> float:
     dx = x[:-1] - lin.x_ref[:-1]
     du = u - lin.u_ref
