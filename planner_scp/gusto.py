@@ -30,6 +30,13 @@ so a candidate that turns out clearer of an obstacle than predicted is not an in
 model (rejecting it would shrink the trust region for nothing); for box keep-outs the term is
 zero and ``rho`` is the dynamics model error, the quantity the flight code measured. The true map and its Jacobians are evaluated once per candidate and reused as
 the next linearisation when the candidate is accepted.
+
+The first QP is warm-started with the guess and, by default (``dual_warm_start``), with the
+multipliers that make the guess closest to stationary (:meth:`ConvexSubproblem.estimate_duals`);
+after an accepted step (``dual_restart``) the new QP restarts from the last solution with its
+multipliers re-estimated for the new linearisation, not the previous QP's (after a rejection only
+bounds and costs change and OSQP keeps its iterate). The flight code started the first QP from
+zero duals and kept OSQP's iterate across linearisations (both flags off).
 """
 
 from __future__ import annotations
@@ -79,6 +86,8 @@ class GustoConfig:
     osqp_polish: bool = True  # polishing recovers a high-accuracy solution from a 1e-4 ADMM solve
     osqp_rho: float = 0.1
     osqp_adaptive_rho: bool = True
+    dual_warm_start: bool = True  # first QP: multipliers estimated from the guess (qp.estimate_duals), else zero
+    dual_restart: bool = True  # after an accepted step: multipliers re-estimated for the new linearisation
     scale_variables: bool = True  # solve the QP in scaled, start-relative coordinates
     time_limit_s: float = 0.0  # wall-clock budget for the whole plan (0: none)
     check_feasibility: bool = True
@@ -193,7 +202,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     delta, omega = cfg.trust_region_init, cfg.penalty_init
     lin = _linearize(problem, x_ref, u_ref)
     qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables)
-    qp.warm_start_from(x_ref, u_ref)
+    qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start)
     qp_time = qp.osqp_time_s
     qp.osqp_time_s = 0.0
     xs = qp.scaling.x_scale
@@ -269,7 +278,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                                                   f"{it} SCP iterations (keep-out violation {g_ref:.3g} m)")
             break
         if accepted:
-            qp.update(lin, delta, omega)
+            qp.update(lin, delta, omega, estimate_duals=cfg.dual_restart)
         else:
             qp.update_weights(delta, omega, lin)
     traj = Trajectory(t=problem.times, x=unit_quaternions(x_ref), u=u_ref)

@@ -34,6 +34,7 @@ from enum import IntEnum
 import numpy as np
 import osqp
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from planner_scp.dynamics import NU, NX, Q, R, V, W
 from planner_scp.problem import PlanProblem
@@ -46,6 +47,11 @@ KEEPIN_MARGIN = 0.01
 #: unit of the keep-out slack: the penalty is omega per KEEPOUT_SCALE metres of violation per knot,
 #: so that omega_0 already makes the exact penalty exact for clearances of centimetres
 KEEPOUT_SCALE = 0.1
+#: a row counts as active for the dual estimate within this (relative) distance of its bound
+DUAL_ACTIVE_TOL = 1e-4
+#: Tikhonov term of the dual least squares: A_act has dependent rows (a bound and a dynamics row
+#: fixing the same x_0 component), and the minimum-norm split between them is what OSQP needs
+DUAL_REGULARISATION = 1e-8
 
 #: unit directions of the fixed part of the norm polytope (the cube); with the tangent row at the
 #: reference this is exact at convergence, and measured faster than adding the cube diagonals
@@ -194,6 +200,9 @@ class ConvexSubproblem:
         matrix = self._matrix()
         #: wall time spent inside OSQP calls (setup, update, warm_start, solve) not yet reported
         self.osqp_time_s = 0.0
+        #: wall time of the last :meth:`estimate_duals` (outside OSQP)
+        self.dual_estimate_time_s = 0.0
+        self._last_z: np.ndarray | None = None  # scaled solution of the last solve
         t0 = time.perf_counter()
         self.solver = osqp.OSQP()
         self.solver.setup(self.P, self.q, matrix, self.l, self.u, **osqp_settings)
@@ -424,12 +433,20 @@ class ConvexSubproblem:
         # penalty weight on all slacks
         self.q[self.off_tr:] = penalty
 
-    def update(self, lin: Linearization, trust_region: float, penalty: float) -> None:
+    def update(self, lin: Linearization, trust_region: float, penalty: float, estimate_duals: bool = False) -> None:
+        """New reference: rewrite values in place. ``estimate_duals``: restart OSQP from the last
+        solution with the multipliers of *this* QP at it (:meth:`estimate_duals`) instead of the
+        previous QP's, which the new linearisation has made stale."""
         self._fill(lin, trust_region, penalty)
         ax = self.vals[self.perm]
         t0 = time.perf_counter()
         self.solver.update(q=self.q, l=self.l, u=self.u, Ax=ax)
         self.osqp_time_s += time.perf_counter() - t0
+        if estimate_duals and self._last_z is not None:
+            y = self.estimate_duals(self._last_z)
+            t0 = time.perf_counter()
+            self.solver.warm_start(x=self._last_z, y=y)
+            self.osqp_time_s += time.perf_counter() - t0
 
     def update_weights(self, trust_region: float, penalty: float, lin: Linearization) -> None:
         """Cheaper update after a rejection: only bounds and costs change (the reference is kept)."""
@@ -445,14 +462,60 @@ class ConvexSubproblem:
         self.solver.update(q=self.q, l=self.l, u=self.u)
         self.osqp_time_s += time.perf_counter() - t0
 
-    def warm_start_from(self, x: np.ndarray, u: np.ndarray) -> None:
-        """Primal warm start from a physical trajectory (dual zero): the first QP of a plan."""
+    def warm_start_from(self, x: np.ndarray, u: np.ndarray, estimate_duals: bool = True) -> None:
+        """Warm start the first QP of a plan from a physical trajectory.
+
+        The primal part is the trajectory (slacks zero). The dual part is :meth:`estimate_duals` of
+        it, or zero. Without duals ADMM spends ~1000 iterations rediscovering the multipliers even
+        from the exact solution (``bench/learning/dual_probe.json``).
+        """
         z = np.zeros(self.nz)
         z[: self.nX] = self.scaling.scale_x(x).ravel()
         z[self.off_u: self.off_tr] = (u / self.scaling.u_scale).ravel()
+        y = self.estimate_duals(z) if estimate_duals else np.zeros(self.n_rows)
         t0 = time.perf_counter()
-        self.solver.warm_start(x=z, y=np.zeros(self.n_rows))
+        self.solver.warm_start(x=z, y=y)
         self.osqp_time_s += time.perf_counter() - t0
+
+    def estimate_duals(self, z: np.ndarray, passes: int = 3) -> np.ndarray:
+        """Multipliers that make a primal point ``z`` (scaled) as close to KKT-stationary as possible.
+
+        Rows that are equalities, or active or violated at ``z`` (within ``DUAL_ACTIVE_TOL``), get
+        the least-squares solution of ``P z + q + A_act^T y = 0``; all other rows get zero
+        (complementary slackness). A multiplier with the wrong sign for its bound (OSQP: ``y >= 0``
+        at an upper bound, ``y <= 0`` at a lower one) drops its row and the system is solved again,
+        at most ``passes`` times; leftover wrong signs are zeroed. At a KKT point of the QP this
+        returns its multipliers; near one (a good guess), close to them. One sparse factorisation
+        of ``A_act A_act^T`` per pass: a few ms at N = 40. A non-finite ``z`` gets zero multipliers.
+        """
+        if not np.all(np.isfinite(z)):
+            return np.zeros(self.n_rows)
+        t0 = time.perf_counter()
+        a = sp.csr_matrix(self._matrix())
+        az = a @ z
+        grad = self.P @ z + self.q
+        lo, hi = self.l, self.u
+        equality = (hi - lo) <= 1e-12 * (1.0 + np.abs(lo))
+        tol = DUAL_ACTIVE_TOL * (1.0 + np.abs(az))
+        at_upper = ~equality & (az >= hi - tol)
+        at_lower = ~equality & (az <= lo + tol)
+        active = equality | at_upper | at_lower
+        y = np.zeros(self.n_rows)
+        for _ in range(passes):
+            idx = np.flatnonzero(active)
+            a_act = a[idx]
+            gram = (a_act @ a_act.T + DUAL_REGULARISATION * sp.identity(idx.size)).tocsc()
+            y[:] = 0.0
+            y[idx] = spla.spsolve(gram, -(a_act @ grad))
+            wrong = (at_upper & (y < 0)) | (at_lower & (y > 0))
+            if not wrong.any():
+                break
+            active &= ~wrong
+        y[(at_upper & (y < 0)) | (at_lower & (y > 0))] = 0.0
+        if not np.all(np.isfinite(y)):
+            y = np.zeros(self.n_rows)
+        self.dual_estimate_time_s = time.perf_counter() - t0
+        return y
 
     def solve(self) -> QPSolution:
         t0 = time.perf_counter()
@@ -462,10 +525,13 @@ class ConvexSubproblem:
         status = _map_status(info.status_val)
         osqp_time, self.osqp_time_s = self.osqp_time_s, 0.0
         z = res.x
+        self._last_z = None
         if z is None or not np.all(np.isfinite(z)):
             z = np.full(self.nz, np.nan)
             if status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE):
                 status = QPStatus.ERROR
+        else:
+            self._last_z = np.array(z)
         N, sc = self.N, self.scaling
         x = sc.unscale_x(z[: self.nX].reshape(N + 1, NX))
         u = z[self.off_u: self.off_tr].reshape(N, NU) * sc.u_scale

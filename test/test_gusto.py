@@ -70,10 +70,10 @@ def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle):
     holder = {}
     original = ConvexSubproblem.update
 
-    def spy(self, lin, delta, omega):
+    def spy(self, lin, delta, omega, **kwargs):
         holder.setdefault("nnz", set()).add(self.vals.size)
         holder["perm_id"] = id(self.perm)
-        return original(self, lin, delta, omega)
+        return original(self, lin, delta, omega, **kwargs)
 
     ConvexSubproblem.update = spy
     try:

@@ -115,9 +115,17 @@ def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
     report = evaluate(tmp_path / "ev", config, jobs=1, progress=False)
     results = json.loads((tmp_path / "ev" / "results.json").read_text())
     group = results["groups"]["iss/TransOnly"]
-    assert set(group["methods"]) == {"cold", "warm", "prior", "oracle", "fit"}
+    assert set(group["methods"]) == {"cold", "cold_flight", "warm", "warm_primal", "prior", "oracle", "fit"}
     assert "reduction_of_mean_ci95" in group["vs_cold"]["warm"]["qp_iterations"]
-    assert "iss/TransOnly" in results["bar"]
+    # the flight baseline (zero duals) is a separate comparison, paired on the same instances
+    from planner_scp.learning.evaluate import load_rows
+
+    flight = group["vs_cold_flight"]["warm"]["qp_iterations"]
+    rows = [r for r in load_rows(tmp_path / "ev") if r["category"] == "TransOnly"]
+    cf = np.array([r["cold_flight"]["qp_iterations"] for r in rows], float)
+    w = np.array([r["warm"]["qp_iterations"] for r in rows], float)
+    assert flight["reduction_of_mean"] == pytest.approx(1 - w.mean() / cf.mean())
+    assert "iss/TransOnly" in results["bar"] and "vs_cold_flight" in results["bar"]["iss/TransOnly"]
     assert "| iss/Obs_OOD | warm |" in report.markdown
     assert (tmp_path / "ev" / "instances.csv").read_text().count("\n") == 5
     again = evaluate(tmp_path / "ev", config, jobs=1, progress=False)  # resumes: nothing left to solve

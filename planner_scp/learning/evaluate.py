@@ -3,17 +3,25 @@
 For every test problem (``sampler.sample_problem(env, category, seed, index)`` with a seed the
 training set does not use) the same worker solves, in turn:
 
-* ``cold``   the straight-line guess (flight baseline);
+* ``cold``   the straight-line guess, with the solver's default dual warm start;
+* ``cold_flight`` (optional) the straight line as flown: zero duals for the first QP and OSQP's own
+  iterate across linearisations (``dual_warm_start`` and ``dual_restart`` off);
 * ``warm``   the learned guess ``nn`` (the shipped model, or ``model=``);
+* ``warm_primal`` (optional) the learned guess with zero duals for the first QP (``dual_warm_start``
+  off): what the dual estimate of the guess adds;
 * ``oracle`` warm start from the problem's *own converged cold solution*: the best any warm
-  start can do with this solver (its first QP still starts from zero duals); only where cold
-  converged, so its comparison with cold is over those instances;
+  start can do with this solver; only where cold converged, so its comparison with cold is over
+  those instances;
 * ``fit``    (optional) warm start from the cubic fit of that solution replayed like the network's
   output: the best any cubic predictor can do; the gap warm -> fit is the learning error, the gap
   fit -> oracle the cost of the cubic representation;
 * ``prior``  (optional) the analytic rest-to-rest guess the network's output is a residual on
   (:func:`planner_scp.learning.targets.prior_coefficients`), replayed the same way: what the
   network adds beyond it is the gap prior -> warm.
+
+Every method is compared with ``cold`` (same solver settings); ``warm`` is also compared with
+``cold_flight`` (the paper's baseline). ``solver`` overrides apply to all methods (the two
+ablations then switch their flags off on top).
 
 Results are paired per instance. Per environment and category (and both environments pooled) the
 summary gives mean and median optimal cost, SCP iterations, QP (OSQP ADMM) iterations and run
@@ -43,7 +51,9 @@ from planner_scp.learning.dataset import SLUGS
 from planner_scp.learning.parallel import map_unordered
 from planner_scp.result import json_safe
 
-METHODS = ("cold", "warm", "prior", "fit", "oracle")
+METHODS = ("cold", "cold_flight", "warm", "warm_primal", "prior", "fit", "oracle")
+#: solver flags of the ablation methods, on top of the evaluation's solver settings
+ABLATIONS = {"cold_flight": {"dual_warm_start": False, "dual_restart": False}, "warm_primal": {"dual_warm_start": False}}
 METRICS = ("cost", "scp_iterations", "qp_iterations", "solve_time_s")
 #: the paper's flight Table I (cold -> warm), for the report
 PAPER_TABLE_I = {
@@ -72,6 +82,7 @@ class EvalConfig:
     oracle: bool = True
     fit_oracle: bool = True
     prior_baseline: bool = True
+    ablations: bool = True  # cold_flight and warm_primal
     shard_size: int = 5
     bootstrap: int = 2000
 
@@ -134,6 +145,9 @@ def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
                                "horizon_s": problem.horizon_s, "guess_time_s": inference}
         row["cold"], cold = _run(problem, solver, "cold")
         row["warm"], _ = _run(problem, solver, nn)
+        if config.ablations:
+            row["cold_flight"], _ = _run(problem, solver.with_overrides(ABLATIONS["cold_flight"]), "cold")
+            row["warm_primal"], _ = _run(problem, solver.with_overrides(ABLATIONS["warm_primal"]), nn)
         features, sign = encode(problem)
         if config.prior_baseline:
             row["prior"], _ = _run(problem, solver, trajectory_from_coefficients(problem, prior_coefficients(features), sign))
@@ -191,16 +205,16 @@ def _solved(rows: list[dict], method: str) -> np.ndarray:
     return np.array([bool(r.get(method)) and r[method]["status"] == "solved" for r in rows])
 
 
-def compare(rows: list[dict], method: str, reps: int, seed: int = 0) -> dict[str, Any]:
-    """``method`` against ``cold`` on the same instances."""
+def compare(rows: list[dict], method: str, reps: int, seed: int = 0, baseline: str = "cold") -> dict[str, Any]:
+    """``method`` against ``baseline`` on the same instances."""
     rng = np.random.default_rng(seed)
-    have = np.array([bool(r.get(method)) for r in rows])
+    have = np.array([bool(r.get(method)) and bool(r.get(baseline)) for r in rows])
     out: dict[str, Any] = {"instances": int(have.sum())}
     sub = [r for r, h in zip(rows, have, strict=True) if h]
     if not sub:
         return out
     for metric in ("qp_iterations", "scp_iterations", "solve_time_s"):
-        c, w = _values(sub, "cold", metric), _values(sub, method, metric)
+        c, w = _values(sub, baseline, metric), _values(sub, method, metric)
         per = 1.0 - w / np.maximum(c, 1e-300)
         mean, lo, hi = _t_interval(per)
         blo, bhi = _bootstrap_ratio(c, w, reps, rng)
@@ -214,9 +228,9 @@ def compare(rows: list[dict], method: str, reps: int, seed: int = 0) -> dict[str
                                        "min": float(per.min()), "max": float(per.max())},
             "share_worse": worse / len(c), "share_worse_ci95": [wl, wh],
         }
-    both = _solved(sub, "cold") & _solved(sub, method)
+    both = _solved(sub, baseline) & _solved(sub, method)
     if both.any():
-        c, w = _values(sub, "cold", "cost")[both], _values(sub, method, "cost")[both]
+        c, w = _values(sub, baseline, "cost")[both], _values(sub, method, "cost")[both]
         idx = rng.integers(0, c.size, size=(reps, c.size))
         boot = w[idx].mean(axis=1) / c[idx].mean(axis=1) - 1.0
         rel = w / np.maximum(c, 1e-300) - 1.0
@@ -247,6 +261,8 @@ def describe(rows: list[dict], reps: int) -> dict[str, Any]:
         m["mean_first_qp_iterations"] = float(np.mean(first))
         out["methods"][method] = m
     out["vs_cold"] = {method: compare(rows, method, reps) for method in METHODS[1:] if any(r.get(method) for r in rows)}
+    if any(r.get("cold_flight") for r in rows):
+        out["vs_cold_flight"] = {"warm": compare(rows, "warm", reps, baseline="cold_flight")}
     guess = np.array([r["guess_time_s"] for r in rows])
     out["guess_time_ms"] = {"mean": float(guess.mean() * 1e3), "p95": float(np.percentile(guess, 95) * 1e3),
                             "max": float(guess.max() * 1e3)}
@@ -269,7 +285,12 @@ def summarise(rows: list[dict], config: EvalConfig) -> dict[str, Any]:
 
 
 def bar_verdicts(groups: dict[str, Any]) -> dict[str, Any]:
-    """Issue 3's bar, checked on every group it applies to (pooled and per environment)."""
+    """Issue 3's bar, checked on every group it applies to (pooled and per environment).
+
+    The verdict is against ``cold`` with the same solver settings (dual warm start included), so the
+    reduction is what the learned guess adds; the reduction against the flight's cold start is
+    reported beside it (``vs_cold_flight``).
+    """
     out: dict[str, Any] = {}
     for key, g in groups.items():
         cat = key.split("/", 1)[1]
@@ -278,12 +299,13 @@ def bar_verdicts(groups: dict[str, Any]) -> dict[str, Any]:
             continue
         red = warm["qp_iterations"]["reduction_of_mean"]
         cost = warm.get("cost_change", {}).get("change_of_mean", math.nan)
+        flight = g.get("vs_cold_flight", {}).get("warm", {}).get("qp_iterations", {}).get("reduction_of_mean", math.nan)
         if cat in BAR:
-            out[key] = {"qp_reduction": red, "required": BAR[cat], "cost_change": cost,
+            out[key] = {"qp_reduction": red, "required": BAR[cat], "cost_change": cost, "vs_cold_flight": flight,
                         "pass": bool(red >= BAR[cat] and abs(cost) <= BAR_COST)}
         elif cat == "TransOnly":
             out[key] = {"qp_reduction": red, "required": -BAR_TRANS_ONLY_WORSE, "cost_change": cost,
-                        "pass": bool(red >= -BAR_TRANS_ONLY_WORSE)}
+                        "vs_cold_flight": flight, "pass": bool(red >= -BAR_TRANS_ONLY_WORSE)}
     return out
 
 
@@ -319,7 +341,9 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
               "| group | method | reduction of mean | per-instance mean | median | p10..p90 | warm worse | cost change |",
               "|---|---|---|---|---|---|---|---|"]
     for key, d in g.items():
-        for method, c in d["vs_cold"].items():
+        pairs = [(m, c) for m, c in d["vs_cold"].items()]
+        pairs += [(f"{m} vs cold_flight", c) for m, c in d.get("vs_cold_flight", {}).items()]
+        for method, c in pairs:
             q = c.get("qp_iterations")
             if not q:
                 continue
@@ -334,11 +358,18 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
                          f"{cost} |")
     if summary["bar"]:
         lines += ["", ("**Bar (issue 3)**: QP-iteration reduction of the mean >= 60 % on Trans+RotOnly and >= 50 % on "
-                  "Obs_Seen with mean cost within 1 %; TransOnly no more than 5 % worse."), "",
-                  "| group | warm QP reduction | required | cost change | verdict |", "|---|---|---|---|---|"]
+                  "Obs_Seen with mean cost within 1 %; TransOnly no more than 5 % worse. Verdict against cold with "
+                  "the same solver (dual warm start included); the reduction against the flight's cold start "
+                  "(zero duals) beside it."), "",
+                  "| group | warm QP reduction vs cold | required | cost change | verdict | vs flight cold |",
+                  "|---|---|---|---|---|---|"]
         for key, b in summary["bar"].items():
+            flight = b.get("vs_cold_flight", math.nan)
             lines.append(f"| {key} | {b['qp_reduction']:.1%} | >= "
-                         f"{b['required']:.0%} | {b['cost_change']:+.2%} | {'pass' if b['pass'] else 'FAIL'} |")
+                         f"{b['required']:.0%} | {b['cost_change']:+.2%} | {'pass' if b['pass'] else 'FAIL'} | "
+                         f"{flight:.1%} |" if math.isfinite(flight) else
+                         f"| {key} | {b['qp_reduction']:.1%} | >= {b['required']:.0%} | {b['cost_change']:+.2%} | "
+                         f"{'pass' if b['pass'] else 'FAIL'} | - |")
     lines += ["", "Paper (flight, N = 800, Table I, cold -> warm): " + "; ".join(
         f"{cat} QP {v['qp_iterations'][0]} -> {v['qp_iterations'][1]}, cost {v['cost'][0]} -> {v['cost'][1]}"
         for cat, v in PAPER_TABLE_I.items()) + "."]
