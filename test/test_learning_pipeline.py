@@ -140,3 +140,19 @@ def test_cli_registers_subcommands():
         args = parser.parse_args([cmd, "x", "-o", "y"] if cmd == "train" else
                                  [cmd, "-o", "y"] if cmd == "evaluate" else [cmd, "x"])
         assert callable(args.func)
+
+
+def test_compare_pairs_over_the_instances_the_baseline_solved():
+    from planner_scp.learning.evaluate import compare
+
+    def run(qp, status="solved"):
+        return {"status": status, "cost": 1.0, "scp_iterations": 2, "qp_iterations": qp, "solve_time_s": 0.1}
+
+    rows = [{"cold": run(1000), "warm": run(400)}, {"cold": run(2000), "warm": run(1000)},
+            {"cold": run(40000, "failed"), "warm": run(40000, "failed")}, {"cold": run(1000), "warm": run(3000, "failed")}]
+    out = compare(rows, "warm", reps=50)
+    assert out["instances"] == 3 and out["baseline_failed"] == 1
+    # the method's own failure stays in; the instance cold failed does not
+    assert out["qp_iterations"]["reduction_of_mean"] == pytest.approx(1 - (400 + 1000 + 3000) / (1000 + 2000 + 1000))
+    assert out["reduction_of_mean_all_instances"] == pytest.approx(1 - 44400 / 44000)
+    assert out["qp_iterations"]["share_worse"] == pytest.approx(1 / 3)

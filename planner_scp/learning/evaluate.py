@@ -206,10 +206,21 @@ def _solved(rows: list[dict], method: str) -> np.ndarray:
 
 
 def compare(rows: list[dict], method: str, reps: int, seed: int = 0, baseline: str = "cold") -> dict[str, Any]:
-    """``method`` against ``baseline`` on the same instances."""
+    """``method`` against ``baseline`` on the instances the baseline solved.
+
+    An instance the baseline fails (an infeasible sample, or one it runs out of SCP iterations on)
+    says nothing about what a warm start saves, and its capped iteration count would dominate the
+    mean; instances where only ``method`` fails stay in, with their iterations. The reduction over
+    all instances is kept as ``reduction_of_mean_all_instances``.
+    """
     rng = np.random.default_rng(seed)
-    have = np.array([bool(r.get(method)) and bool(r.get(baseline)) for r in rows])
-    out: dict[str, Any] = {"instances": int(have.sum())}
+    paired = np.array([bool(r.get(method)) and bool(r.get(baseline)) for r in rows])
+    have = paired & _solved(rows, baseline)
+    out: dict[str, Any] = {"instances": int(have.sum()), "baseline_failed": int(paired.sum() - have.sum())}
+    if paired.any():
+        every = [r for r, h in zip(rows, paired, strict=True) if h]
+        c_all, w_all = _values(every, baseline, "qp_iterations"), _values(every, method, "qp_iterations")
+        out["reduction_of_mean_all_instances"] = float(1.0 - w_all.mean() / max(c_all.mean(), 1e-300))
     sub = [r for r, h in zip(rows, have, strict=True) if h]
     if not sub:
         return out
@@ -335,13 +346,14 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
                          f"({_fmt(m['scp_iterations']['median'])}) | {_fmt(m['qp_iterations']['mean'])} "
                          f"({_fmt(m['qp_iterations']['median'])}) | {m['solve_time_s']['mean']:.3f} "
                          f"({m['solve_time_s']['median']:.3f}) | {m['first_scp_iteration_qp_share']:.0%} |")
-    lines += ["", ("**Reduction vs cold (QP iterations)**: reduction of the mean with paired-bootstrap 95 % CI; "
+    lines += ["", ("**Reduction vs cold (QP iterations)**, over the instances the baseline solved (the column 'all' "
+              "includes the ones it failed): reduction of the mean with paired-bootstrap 95 % CI; "
               "per-instance reduction mean [95 % CI], median, 10th-90th percentile; share of instances where the "
               "method needs more QP iterations than cold [Wilson 95 % CI]; change of mean cost [95 % CI]."), "",
-              "| group | method | reduction of mean | per-instance mean | median | p10..p90 | warm worse | cost change |",
-              "|---|---|---|---|---|---|---|---|"]
+              ("| group | method | reduction of mean | all | per-instance mean | median | p10..p90 | warm worse | "
+               "cost change |"), "|---|---|---|---|---|---|---|---|---|"]
     for key, d in g.items():
-        pairs = [(m, c) for m, c in d["vs_cold"].items()]
+        pairs = list(d["vs_cold"].items())
         pairs += [(f"{m} vs cold_flight", c) for m, c in d.get("vs_cold_flight", {}).items()]
         for method, c in pairs:
             q = c.get("qp_iterations")
@@ -351,16 +363,17 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
             cc = c.get("cost_change", {})
             cost = (f"{cc['change_of_mean']:+.2%} [{cc['change_of_mean_ci95'][0]:+.2%}, {cc['change_of_mean_ci95'][1]:+.2%}]"
                     if cc else "-")
+            every = c.get("reduction_of_mean_all_instances", math.nan)
             lines.append(f"| {key} | {method} | {q['reduction_of_mean']:.1%} [{q['reduction_of_mean_ci95'][0]:.1%}, "
-                         f"{q['reduction_of_mean_ci95'][1]:.1%}] | {p['mean']:.1%} [{p['mean_ci95'][0]:.1%}, "
+                         f"{q['reduction_of_mean_ci95'][1]:.1%}] | {every:.1%} | {p['mean']:.1%} [{p['mean_ci95'][0]:.1%}, "
                          f"{p['mean_ci95'][1]:.1%}] | {p['median']:.1%} | {p['p10']:.0%}..{p['p90']:.0%} | "
                          f"{q['share_worse']:.1%} [{q['share_worse_ci95'][0]:.1%}, {q['share_worse_ci95'][1]:.1%}] | "
                          f"{cost} |")
     if summary["bar"]:
         lines += ["", ("**Bar (issue 3)**: QP-iteration reduction of the mean >= 60 % on Trans+RotOnly and >= 50 % on "
                   "Obs_Seen with mean cost within 1 %; TransOnly no more than 5 % worse. Verdict against cold with "
-                  "the same solver (dual warm start included); the reduction against the flight's cold start "
-                  "(zero duals) beside it."), "",
+                  "the same solver (dual warm start included), over the instances cold solved; the reduction "
+                  "against the flight's cold start (zero duals) beside it."), "",
                   "| group | warm QP reduction vs cold | required | cost change | verdict | vs flight cold |",
                   "|---|---|---|---|---|---|"]
         for key, b in summary["bar"].items():
