@@ -26,6 +26,8 @@ Shard arrays (``np.load(path)`` without pickle; n = problems in the shard, N = `
 ``start``          (n, 13) float64  start state (r, v, q, w)
 ``goal``           (n, 7) float64   goal pose (r, q)
 ``obstacle``       (n, 6) float64   obstacle ``min`` (3) and ``max`` (3); NaN when there is none
+``obstacles``      (n, K, 6) f8     every obstacle's ``min``/``max``, NaN-padded to the shard's most
+                                    (K >= 1); :func:`load` builds it from ``obstacle`` for older shards
 ``features``       (n, 20) float64  network input (:mod:`planner_scp.learning.features`)
 ``start_sign``     (n,) float64     sign applied to the start quaternion in ``features``
 ``x``              (n, N+1, 13) f4  state trajectory of the result (float32 to keep shards small)
@@ -54,7 +56,8 @@ from planner_scp.learning.parallel import map_unordered
 
 FORMAT = "planner_scp.dataset/1"
 MANIFEST = "manifest.json"
-SLUGS = {"TransOnly": "trans", "Trans+RotOnly": "transrot", "Obs_Seen": "obsseen", "Obs_OOD": "obsood"}
+SLUGS = {"TransOnly": "trans", "Trans+RotOnly": "transrot", "Obs_Seen": "obsseen", "Obs_OOD": "obsood",
+         "Obs_Multi": "obsmulti"}
 CATEGORY_OF_SLUG = {v: k for k, v in SLUGS.items()}
 #: the paper's training set: about 11,000 ISS and 2,000 granite problems (split across categories ours)
 PAPER_PLAN = (("iss", "TransOnly", 2000), ("iss", "Trans+RotOnly", 4000), ("iss", "Obs_Seen", 5000),
@@ -79,7 +82,7 @@ class DatasetSpec:
         for env, category, count in self.plan:
             for start in range(0, int(count), self.shard_size):
                 tasks.append(ShardTask(env, category, start, min(start + self.shard_size, int(count))))
-        order = {"Obs_Seen": 0, "Obs_OOD": 0, "Trans+RotOnly": 1, "TransOnly": 2}
+        order = {"Obs_Multi": 0, "Obs_Seen": 0, "Obs_OOD": 0, "Trans+RotOnly": 1, "TransOnly": 2}
         return sorted(tasks, key=lambda t: (order.get(t.category, 3), t.environment != "granite", t.start))
 
 
@@ -135,8 +138,10 @@ def solve_shard(task: ShardTask, seed: int, num_knots: int, solver: dict[str, An
         "features": np.zeros((n, 20)), "start_sign": np.ones(n),
         "x": np.full((n, K + 1, 13), np.nan, np.float32), "u": np.full((n, K, 6), np.nan, np.float32),
     }
+    boxes: list[list[np.ndarray]] = []
     for row, index in enumerate(range(task.start, task.stop)):
         problem = sample_problem(task.environment, task.category, seed, index, num_knots).problem
+        boxes.append([np.concatenate([b.lo, b.hi]) for b in problem.obstacles])
         out["horizon_s"][row] = problem.horizon_s
         out["start"][row] = problem.start.as_vector()
         out["goal"][row] = np.concatenate([problem.goal.position, problem.goal.orientation])
@@ -159,6 +164,17 @@ def solve_shard(task: ShardTask, seed: int, num_knots: int, solver: dict[str, An
         if result.trajectory is not None:
             out["x"][row] = result.trajectory.x
             out["u"][row] = result.trajectory.u
+    out["obstacles"] = pad_obstacles(boxes)
+    return out
+
+
+def pad_obstacles(boxes: Sequence[Sequence[np.ndarray]], width: int = 1) -> np.ndarray:
+    """Per-row lists of ``min``/``max`` 6-vectors -> (n, K, 6) NaN-padded, K = max(width, longest row)."""
+    k = max([width, *(len(b) for b in boxes)])
+    out = np.full((len(boxes), k, 6), np.nan)
+    for row, b in enumerate(boxes):
+        if b:
+            out[row, :len(b)] = np.asarray(b, float)
     return out
 
 
@@ -360,12 +376,19 @@ def load(directories: str | Path | Sequence[str | Path], solved_only: bool = Tru
             n = arrays["index"].shape[0]
             arrays["environment"] = np.full(n, parsed[0], dtype="<U16")
             arrays["category"] = np.full(n, parsed[1], dtype="<U16")
+            if "obstacles" not in arrays:  # shards written before the multi-obstacle category
+                arrays["obstacles"] = arrays["obstacle"][:, None, :].astype(float)
             chunks.append(arrays)
     if not chunks:
         raise FileNotFoundError(f"no dataset shards in {', '.join(map(str, directories))}")
     knots = {c["u"].shape[1] for c in chunks}
     if len(knots) > 1:
         raise ValueError(f"datasets with different N {sorted(knots)} cannot be concatenated")
+    width = max(c["obstacles"].shape[1] for c in chunks)
+    for c in chunks:
+        if c["obstacles"].shape[1] < width:
+            pad = np.full((c["obstacles"].shape[0], width - c["obstacles"].shape[1], 6), np.nan)
+            c["obstacles"] = np.concatenate([c["obstacles"], pad], axis=1)
     arrays = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
     combined = manifests[0] if len(manifests) == 1 else {"parts": manifests}
     digest = hashes[0] if len(hashes) == 1 else hashlib.sha256("".join(hashes).encode()).hexdigest()

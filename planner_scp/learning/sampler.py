@@ -8,7 +8,14 @@ uniform over SO(3) (planar environments: uniform yaw), velocities zero. Categori
 * ``Obs_Seen``       one axis-aligned box, size uniform in the environment's training range,
                      centre within ``obstacle_offset_max`` of the workspace origin;
 * ``Obs_OOD``        evaluation only: a box 1.3-1.8x larger than the largest training size, or
-                     centred 1-1.6x ``obstacle_offset_max`` away from the origin.
+                     centred 1-1.6x ``obstacle_offset_max`` away from the origin;
+* ``Obs_Multi``      two or three boxes of the training size range (for the obstacle-set model,
+                     :mod:`planner_scp.learning.set_model`): each box is, with equal chance, placed
+                     as in ``Obs_Seen`` or across the start-goal segment (centre at 20-80 % of the
+                     way, offset by N(0, 0.3 m) per axis, or 0.1 m for the first box so that at
+                     least one is likely to be in the way). ``CATEGORIES`` keeps the paper's four;
+                     ``ALL_CATEGORIES`` adds this one (appended, so the random streams of the
+                     others are unchanged).
 
 Samples whose start or goal collides with the obstacle (closer than radius + clearance) are
 redrawn. The same ``(environment, category, seed, index)`` always gives the same problem.
@@ -25,6 +32,9 @@ from planner_scp.quaternion import yaw_quaternion
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
 TRAIN_CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen")
+#: categories beyond the paper's (training data for the obstacle-set model)
+EXTRA_CATEGORIES = ("Obs_Multi",)
+ALL_CATEGORIES = CATEGORIES + EXTRA_CATEGORIES
 
 
 @dataclass(frozen=True)
@@ -69,14 +79,27 @@ def _obstacle(env: Environment, rng: np.random.Generator, ood: bool) -> Box:
     return Box(center - size / 2, center + size / 2)
 
 
+def _line_obstacle(env: Environment, rng: np.random.Generator, p0: np.ndarray, p1: np.ndarray, j: int) -> Box:
+    """A training-size box near the start-goal segment (``Obs_Multi``; the first one closer to it)."""
+    s = env.sampling
+    smin, smax = np.asarray(s["obstacle_size_min"], float), np.asarray(s["obstacle_size_max"], float)
+    size = rng.uniform(smin, smax)
+    center = p0 + rng.uniform(0.2, 0.8) * (p1 - p0) + rng.normal(scale=0.1 if j == 0 else 0.3, size=3)
+    if env.planar:
+        center[2] = p0[2]
+        size[2] = smax[2]
+    center = np.clip(center, env.keep_in.lo + size / 2, env.keep_in.hi - size / 2)
+    return Box(center - size / 2, center + size / 2)
+
+
 def sample_problem(env: Environment | str, category: str, seed: int, index: int, num_knots: int = 50,
                    max_tries: int = 1000) -> Sample:
     """The ``index``-th problem of ``category`` for ``seed`` (reproducible, independent of order)."""
     if isinstance(env, str):
         env = load_environment(env)
-    if category not in CATEGORIES:
-        raise ProblemError("category", f"unknown category '{category}' (known: {', '.join(CATEGORIES)})")
-    rng = np.random.default_rng([seed, CATEGORIES.index(category), index, sum(map(ord, env.name))])
+    if category not in ALL_CATEGORIES:
+        raise ProblemError("category", f"unknown category '{category}' (known: {', '.join(ALL_CATEGORIES)})")
+    rng = np.random.default_rng([seed, ALL_CATEGORIES.index(category), index, sum(map(ord, env.name))])
     ws = env.sampling["workspace"]
     lo, hi = np.asarray(ws["min"], float), np.asarray(ws["max"], float)
     radius = env.robot.radius
@@ -87,7 +110,10 @@ def sample_problem(env: Environment | str, category: str, seed: int, index: int,
         q0 = random_quaternion(rng, env.planar)
         q1 = q0.copy() if category == "TransOnly" else random_quaternion(rng, env.planar)
         obstacles = []
-        if category.startswith("Obs"):
+        if category == "Obs_Multi":
+            obstacles = [_line_obstacle(env, rng, p0, p1, j) if rng.uniform() < 0.5 else _obstacle(env, rng, ood=False)
+                         for j in range(int(rng.integers(2, 4)))]
+        elif category.startswith("Obs"):
             obstacles = [_obstacle(env, rng, ood=category == "Obs_OOD")]
         try:
             problem = PlanProblem.create(env, State(p0, q0), State(p1, q1), obstacles, num_knots=num_knots,
