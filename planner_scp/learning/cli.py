@@ -9,6 +9,11 @@ Reproduce the shipped model and the committed figures::
     planner-scp train datasets/train-n40 -o planner_scp/models/default
     planner-scp evaluate -o bench/learning/n40 --per-category 100
     planner-scp evaluate -o bench/learning/n800 --num-knots 800 --per-category 10 --shard-size 1
+
+The obstacle-set model (``nn_set``; bench/eval_set_model.py compares it with the MLP)::
+
+    planner-scp dataset datasets/multi-n40 --plan iss:Obs_Multi=1200 --plan granite:Obs_Multi=300
+    planner-scp train datasets/train-n40 datasets/multi-n40 --architecture set -o planner_scp/models/obstacle_set
 """
 
 from __future__ import annotations
@@ -56,7 +61,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     config = TrainConfig(seed=args.seed, epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
                          patience=args.patience, weight_decay=args.weight_decay, prior=not args.no_prior,
-                         relative_inputs=args.relative_inputs)
+                         relative_inputs=args.relative_inputs, architecture=args.architecture,
+                         set_width=args.set_width, set_layers=args.set_layers, set_heads=args.set_heads,
+                         threads=args.threads)
     result = train(args.datasets, args.output, config, progress=not args.quiet)
     print(json.dumps(result.metrics, indent=1))
     return 0
@@ -70,7 +77,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                         per_category=args.per_category,
                         seed=args.seed, num_knots=args.num_knots, model=args.model, solver=dict(args.set or []),
                         oracle=not args.no_oracle, fit_oracle=not args.no_diagnostics,
-                        prior_baseline=not args.no_diagnostics, shard_size=args.shard_size)
+                        prior_baseline=not args.no_diagnostics, ablations=not args.no_ablations,
+                        shard_size=args.shard_size)
     report = evaluate(args.output, config, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet,
                       report_only=args.report_only)
     print(report.markdown)
@@ -112,6 +120,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="learn the coefficients themselves, not the residual from the analytic rest-to-rest guess")
     t.add_argument("--relative-inputs", action="store_true",
                    help="give the network goal and obstacle positions relative to the start (default: as encoded)")
+    t.add_argument("--architecture", choices=("mlp", "set"), default="mlp",
+                   help="mlp: the paper's 20-input MLP (one obstacle); set: attention over every obstacle "
+                        "(planner_scp.learning.set_model); default mlp")
+    t.add_argument("--set-width", type=int, default=128, help="set model: embedding width (default 128)")
+    t.add_argument("--set-layers", type=int, default=1, help="set model: self-attention rounds (default 1)")
+    t.add_argument("--set-heads", type=int, default=4, help="set model: attention heads (default 4)")
+    t.add_argument("--threads", type=int, default=0, help="torch threads for training (default 0: torch's choice)")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=_cmd_train)
 
@@ -127,6 +142,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--num-knots", type=int, default=40)
     e.add_argument("--model", default=None, help="model prefix or .pt (default: the shipped model)")
     e.add_argument("--no-oracle", action="store_true", help="skip the oracle row")
+    e.add_argument("--no-ablations", action="store_true",
+                   help="skip the cold_flight (zero duals) and warm_primal (no dual estimate of the guess) rows")
     e.add_argument("--no-diagnostics", action="store_true",
                    help="skip the 'fit' (cubic fit of the solution) and 'prior' (analytic guess) rows")
     e.add_argument("--shard-size", type=int, default=5, help="problems per resumable row file (default 5)")

@@ -22,7 +22,7 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -30,8 +30,12 @@ from torch import nn
 
 from planner_scp.atomic import atomic_open
 from planner_scp.learning import polyfit
-from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE, NUM_FEATURES
+from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE, NUM_FEATURES, encode
 from planner_scp.learning.targets import PRIOR_NAME, prior_coefficients
+from planner_scp.problem import PlanProblem
+
+if TYPE_CHECKING:
+    from planner_scp.learning.set_model import SetWarmStartModel
 
 FORMAT = "planner_scp.warm_start_model/1"
 HIDDEN = (256, 512, 256)
@@ -172,6 +176,11 @@ class WarmStartModel:
         self._in_mean = torch.as_tensor(self.norm.input_mean, dtype=torch.float32)
         self._in_std = torch.as_tensor(self.norm.input_std, dtype=torch.float32)
 
+    @staticmethod
+    def encode(problem: PlanProblem) -> tuple[np.ndarray, float]:
+        """The model's input for ``problem``: :func:`planner_scp.learning.features.encode` (20 numbers)."""
+        return encode(problem)
+
     def predict_normalised(self, features: torch.Tensor) -> torch.Tensor:
         """Normalised outputs for raw features (used by training's evaluation, differentiable)."""
         return self.net((network_inputs(features, self.input_frame) - self._in_mean) / self._in_std)
@@ -229,6 +238,9 @@ class WarmStartModel:
         raw = pt.read_bytes()
         if check_hash and meta.get("weights_sha256") and hashlib.sha256(raw).hexdigest() != meta["weights_sha256"]:
             raise ValueError(f"{pt} does not match its sidecar {js.name} (weights hash differs)")
+        cls = meta.get("architecture", {}).get("class", "WarmStartMLP")
+        if cls != "WarmStartMLP":
+            raise ValueError(f"{js}: architecture {cls!r} is not the MLP; load it with planner_scp.learning.model.load_model")
         sizes = meta["architecture"]["sizes"]
         net = WarmStartMLP(sizes[0], tuple(sizes[1:-1]), sizes[-1])
         state = torch.load(pt, map_location="cpu", weights_only=True)
@@ -236,6 +248,31 @@ class WarmStartModel:
         prior = meta.get("outputs", {}).get("prior")
         frame = meta.get("inputs", {}).get("frame", "world")
         return WarmStartModel(net, Normalisation.from_dict(meta["normalisation"]), meta, prior, frame)
+
+
+def load_model(path: str | Path, check_hash: bool = True) -> WarmStartModel | SetWarmStartModel:
+    """Load any warm-start model file, dispatching on the sidecar's ``architecture.class``.
+
+    ``WarmStartMLP``: the paper's MLP (:meth:`WarmStartModel.load`); ``ObstacleSetNet``: the
+    obstacle-set model (:mod:`planner_scp.learning.set_model`). Both expose ``encode(problem)``,
+    ``predict(inputs)`` and ``prior_of(inputs)``, so the warm start uses either unchanged.
+    """
+    path = Path(path)
+    prefix = path.with_suffix("") if path.suffix in (".pt", ".json") else path
+    js, pt = prefix.with_suffix(".json"), prefix.with_suffix(".pt")
+    meta = json.loads(js.read_text())
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{js}: not a warm-start model sidecar (format {meta.get('format')!r}, expected {FORMAT})")
+    cls = meta.get("architecture", {}).get("class", "WarmStartMLP")
+    if cls == "WarmStartMLP":
+        return WarmStartModel.load(prefix, check_hash)
+    from planner_scp.learning.set_model import ARCHITECTURE, SetWarmStartModel
+
+    if cls != ARCHITECTURE:
+        raise ValueError(f"{js}: unknown architecture class {cls!r} (known: WarmStartMLP, {ARCHITECTURE})")
+    if check_hash and meta.get("weights_sha256") and hashlib.sha256(pt.read_bytes()).hexdigest() != meta["weights_sha256"]:
+        raise ValueError(f"{pt} does not match its sidecar {js.name} (weights hash differs)")
+    return SetWarmStartModel.from_files(meta, pt)
 
 
 def _atomic(path: Path, write, binary: bool = True) -> None:

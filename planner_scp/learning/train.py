@@ -11,6 +11,11 @@ Besides the losses the sidecar records what matters to a warm start: on the test
 RMS position (m) and attitude (rad) error of the replayed guess against the solution, next to
 the same error of the cubic fit itself (the floor any cubic predictor has) and of the cold
 straight-line guess.
+
+``architecture`` chooses the network: ``mlp`` (the paper's, 20 inputs, one obstacle) or ``set``
+(:mod:`planner_scp.learning.set_model`: attention over every obstacle; its inputs are packed rows
+built from the datasets' ``obstacles`` arrays). Everything else -- targets, prior, split, loss,
+early stopping, the sidecar's metrics -- is shared.
 """
 
 from __future__ import annotations
@@ -50,6 +55,10 @@ class TrainConfig:
     threads: int = 0  # torch intra-op threads for training (0: torch's default)
     prior: bool = True  # learn the residual from the analytic rest-to-rest guess (targets.prior_coefficients)
     relative_inputs: bool = False  # goal and obstacle relative to the start (model.network_inputs; tried: no gain)
+    architecture: str = "mlp"  # "mlp" (WarmStartMLP) or "set" (set_model.ObstacleSetNet)
+    set_width: int = 128  # ObstacleSetNet sizes (architecture "set")
+    set_layers: int = 1
+    set_heads: int = 4
 
 
 @dataclass
@@ -125,6 +134,32 @@ def cold_errors(data: Dataset) -> dict[str, float]:
     return {"position_rms_m": pos, "attitude_rms_rad": att}
 
 
+ARCHITECTURES = ("mlp", "set")
+
+
+def model_inputs(data: Dataset, architecture: str) -> np.ndarray:
+    """What the network of ``architecture`` reads per row: the 20 features, or packed pose + every obstacle."""
+    if architecture not in ARCHITECTURES:
+        raise ValueError(f"unknown architecture {architecture!r} (known: {', '.join(ARCHITECTURES)})")
+    if architecture == "mlp":
+        return data["features"].astype(float)
+    from planner_scp.learning.set_model import dataset_inputs
+
+    return dataset_inputs(data["features"], data["obstacles"])
+
+
+def _new_model(inputs: np.ndarray, targets: np.ndarray, config: TrainConfig, prior: str | None, frame: str):
+    """An untrained model of ``config.architecture`` with normalisation fitted on ``inputs``/``targets``."""
+    if config.architecture == "set":
+        from planner_scp.learning.set_model import ObstacleSetNet, SetNetConfig, SetWarmStartModel, fit_normalisation
+
+        norm, token_norm = fit_normalisation(inputs, targets)
+        net = ObstacleSetNet(SetNetConfig(width=config.set_width, heads=config.set_heads, layers=config.set_layers))
+        return SetWarmStartModel(net, norm, token_norm, prior=prior)
+    norm = Normalisation.fit(network_inputs(inputs, frame), targets)
+    return WarmStartModel(WarmStartMLP(), norm, prior=prior, input_frame=frame)
+
+
 def fit_model(inputs: np.ndarray, targets: np.ndarray, split: dict[str, np.ndarray], config: TrainConfig,
               progress: bool = False) -> tuple[WarmStartModel, list[dict[str, float]]]:
     """Train on ``split['train']`` with early stopping on ``split['val']``; returns the best model."""
@@ -137,8 +172,8 @@ def fit_model(inputs: np.ndarray, targets: np.ndarray, split: dict[str, np.ndarr
     if prior:
         targets = targets - prior_coefficients(inputs)  # the network learns the residual
     frame = "start-relative" if config.relative_inputs else "world"
-    norm = Normalisation.fit(network_inputs(inputs[tr], frame), targets[tr])
-    model = WarmStartModel(WarmStartMLP(), norm, prior=prior, input_frame=frame)
+    model = _new_model(inputs[tr], targets[tr], config, prior, frame)
+    norm = model.norm
     to_t = lambda a: torch.as_tensor(a, dtype=torch.float32)
     x_tr, x_va = to_t(inputs[tr]), to_t(inputs[va])
     y_tr = to_t(norm.normalise_outputs(targets[tr]))
@@ -187,6 +222,16 @@ def fit_model(inputs: np.ndarray, targets: np.ndarray, split: dict[str, np.ndarr
     return model, history
 
 
+def _set_input_range(packed: np.ndarray) -> dict[str, Any]:
+    """Per-feature range of the pose and of the boxes' centre/size (over real boxes), and the most boxes seen."""
+    boxes = packed[:, 14:].reshape(len(packed), -1, 6)
+    real = boxes[~np.isnan(boxes).any(axis=-1)]
+    return {"pose_min": packed[:, :14].min(axis=0).tolist(), "pose_max": packed[:, :14].max(axis=0).tolist(),
+            "box_min": real.min(axis=0).tolist() if len(real) else None,
+            "box_max": real.max(axis=0).tolist() if len(real) else None,
+            "max_obstacles": int((~np.isnan(boxes).any(axis=-1)).sum(axis=1).max(initial=0))}
+
+
 def train(datasets: str | Path | Sequence[str | Path], output: str | Path | None, config: TrainConfig | None = None,
           progress: bool = False) -> TrainResult:
     """Load solved problems, fit targets, train, evaluate on the test split, save ``output``.pt/.json."""
@@ -195,7 +240,8 @@ def train(datasets: str | Path | Sequence[str | Path], output: str | Path | None
     data = load(datasets, solved_only=True)
     if len(data) < 10:
         raise ValueError(f"only {len(data)} solved problems: too few to train")
-    inputs, targets = build_targets(data)
+    _, targets = build_targets(data)
+    inputs = model_inputs(data, config.architecture)
     split = split_indices(len(data), config.seed, config.val_fraction, config.test_fraction)
     model, history = fit_model(inputs, targets, split, config, progress)
     norm = model.norm
@@ -239,7 +285,8 @@ def train(datasets: str | Path | Sequence[str | Path], output: str | Path | None
                         "solved_rows": len(data)},
             "training": asdict(config),
             "metrics": metrics,
-            "input_range": {"min": inputs[split["train"]].min(axis=0).tolist(),
-                            "max": inputs[split["train"]].max(axis=0).tolist()},
+            "input_range": {"min": inputs[split["train"]][:, :20].min(axis=0).tolist(),
+                            "max": inputs[split["train"]][:, :20].max(axis=0).tolist()}
+            if config.architecture == "mlp" else _set_input_range(inputs[split["train"]]),
         })
     return TrainResult(model, metrics, history, split)

@@ -2,7 +2,8 @@
 
 Steps (paper Algorithm 2, online part), for any N and horizon T:
 
-1. encode the problem (:func:`planner_scp.learning.features.encode`) and run the MLP;
+1. encode the problem (the model's ``encode``: :func:`planner_scp.learning.features.encode` for the
+   MLP, :func:`planner_scp.learning.set_model.encode_set` for the obstacle-set model) and run it;
 2. evaluate the 19 cubics at the plan's knots (states) and interval midpoints (controls);
 3. undo the target units (:mod:`planner_scp.learning.targets`) with *this* problem's T, mass,
    inertia and start position, so a longer horizon gives a slower replay of the same path;
@@ -13,7 +14,13 @@ Steps (paper Algorithm 2, online part), for any N and horizon T:
    moments to the limits (the QP's bounds), so the first QP's warm start is inside its box.
 
 The shipped model (``planner_scp/models/default.pt`` + ``.json``) is loaded on first use and
-cached; ``PLANNER_SCP_WARM_START_MODEL`` names another prefix. Inference runs on one torch
+cached; ``PLANNER_SCP_WARM_START_MODEL`` names another prefix. Any model file may be either
+architecture (the paper's MLP or the obstacle-set model of :mod:`planner_scp.learning.set_model`;
+:func:`planner_scp.learning.model.load_model` dispatches on the sidecar), and each encodes the
+problem its own way (``model.encode``); the replay below is shared. A second kind, ``nn_set``,
+uses the shipped obstacle-set model (``planner_scp/models/obstacle_set``; override with
+``PLANNER_SCP_SET_MODEL`` or a ``model_path``), which sees every obstacle instead of the one
+nearest the start-goal line. Inference runs on one torch
 thread (``torch.set_num_threads(1)`` on first use): batch-1 MLP calls are ~20x slower with a
 multi-thread pool in a process that also runs the solver and ROS executors.
 """
@@ -25,23 +32,29 @@ import threading
 from collections.abc import Callable
 from contextvars import ContextVar
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from planner_scp.dynamics import NU, NX, Q, R, V, W
 from planner_scp.guesses import register_guess
 from planner_scp.learning import polyfit
-from planner_scp.learning.features import encode
-from planner_scp.learning.model import WarmStartModel
+from planner_scp.learning.model import WarmStartModel, load_model
 from planner_scp.learning.targets import from_normalised
 from planner_scp.problem import PlanProblem
 from planner_scp.quaternion import normalize
 from planner_scp.resources import models_dir
 from planner_scp.trajectory import Trajectory
 
+if TYPE_CHECKING:
+    from planner_scp.learning.set_model import SetWarmStartModel
+
 MODEL_ENV = "PLANNER_SCP_WARM_START_MODEL"
+SET_MODEL_ENV = "PLANNER_SCP_SET_MODEL"
+#: learned initial-guess kinds this module registers
+LEARNED_KINDS = ("nn", "nn_set")
 _ACTIVE_MODEL: ContextVar[str | None] = ContextVar("planner_scp_warm_start_model", default=None)
-_CACHE: dict[str, WarmStartModel] = {}
+_CACHE: dict[str, WarmStartModel | SetWarmStartModel] = {}
 _LOCK = threading.Lock()
 _threads_set = False
 
@@ -49,6 +62,11 @@ _threads_set = False
 def default_model_path() -> Path:
     """Prefix of the model ``nn`` uses: ``$PLANNER_SCP_WARM_START_MODEL`` or the shipped default."""
     return Path(os.environ.get(MODEL_ENV) or models_dir() / "default")
+
+
+def default_set_model_path() -> Path:
+    """Prefix of the model ``nn_set`` uses: ``$PLANNER_SCP_SET_MODEL`` or the shipped obstacle-set model."""
+    return Path(os.environ.get(SET_MODEL_ENV) or models_dir() / "obstacle_set")
 
 
 def _single_thread() -> None:
@@ -60,8 +78,8 @@ def _single_thread() -> None:
         _threads_set = True
 
 
-def load_cached(path: str | Path | None = None) -> WarmStartModel:
-    """The model at ``path`` (default: :func:`default_model_path`), loaded once per process."""
+def load_cached(path: str | Path | None = None) -> WarmStartModel | SetWarmStartModel:
+    """The model at ``path`` (default: :func:`default_model_path`), either architecture, loaded once per process."""
     key = str(Path(path) if path is not None else default_model_path())
     model = _CACHE.get(key)
     if model is None:
@@ -69,7 +87,7 @@ def load_cached(path: str | Path | None = None) -> WarmStartModel:
             model = _CACHE.get(key)
             if model is None:
                 _single_thread()
-                model = WarmStartModel.load(key)
+                model = load_model(key)
                 _CACHE[key] = model
     return model
 
@@ -120,10 +138,10 @@ def trajectory_from_coefficients(problem: PlanProblem, coeffs: np.ndarray, start
     return Trajectory(t=problem.times, x=x, u=u.reshape(n, NU))
 
 
-def predict(problem: PlanProblem, model: WarmStartModel | None = None) -> Trajectory:
-    """The network's guess for ``problem`` (the shipped model unless ``model`` is given)."""
+def predict(problem: PlanProblem, model: WarmStartModel | SetWarmStartModel | None = None) -> Trajectory:
+    """The network's guess for ``problem`` (the shipped model unless ``model`` is given; either architecture)."""
     model = model or load_cached()
-    features, sign = encode(problem)
+    features, sign = model.encode(problem)
     coeffs = model.predict(features)
     return trajectory_from_coefficients(problem, coeffs, sign)
 
@@ -133,12 +151,17 @@ def nn_guess(problem: PlanProblem) -> Trajectory:
     return predict(problem)
 
 
-def provider_for(path: str | Path) -> Callable[[PlanProblem], Trajectory]:
-    """A provider that uses the model at ``path`` (e.g. for evaluating a candidate model)."""
+def nn_set_guess(problem: PlanProblem) -> Trajectory:
+    """Initial-guess provider ``nn_set``: the shipped obstacle-set model (every obstacle is an input)."""
+    return predict(problem, load_cached(default_set_model_path()))
+
+
+def provider_for(path: str | Path, name: str = "nn") -> Callable[[PlanProblem], Trajectory]:
+    """A provider that uses the model at ``path`` (either architecture), reported as kind ``name``."""
     def nn_custom(problem: PlanProblem) -> Trajectory:
         return predict(problem, load_cached(path))
 
-    nn_custom.__name__ = "nn"
+    nn_custom.__name__ = name
     return nn_custom
 
 
@@ -160,9 +183,15 @@ def learned_candidate(problem: PlanProblem, model_path: str | Path | None = None
 
 
 def provider(kind: str, model_path: str | Path | None = None) -> Callable[[PlanProblem], object]:
-    """Provider for ``kind`` (``nn`` or ``auto``) using the model at ``model_path`` (the node's parameter)."""
-    if kind == "nn":
-        return provider_for(model_path) if model_path else nn_guess
+    """Provider for ``kind`` (``nn``, ``nn_set`` or ``auto``) using the model at ``model_path`` (the node's parameter).
+
+    With a ``model_path``, ``nn`` and ``nn_set`` both use that file (whichever architecture it
+    holds); without, each its shipped model.
+    """
+    if kind in LEARNED_KINDS:
+        if model_path:
+            return provider_for(model_path, kind)
+        return nn_guess if kind == "nn" else nn_set_guess
     if kind == "auto":
         def auto_with_model(problem: PlanProblem):
             from planner_scp.auto_guess import auto_guess
@@ -175,7 +204,8 @@ def provider(kind: str, model_path: str | Path | None = None) -> Callable[[PlanP
 
         auto_with_model.__name__ = "auto"
         return auto_with_model
-    raise ValueError(f"no learned provider for initial guess kind {kind!r} (known: nn, auto)")
+    raise ValueError(f"no learned provider for initial guess kind {kind!r} (known: nn, nn_set, auto)")
 
 
 register_guess("nn", nn_guess)
+register_guess("nn_set", nn_set_guess)
