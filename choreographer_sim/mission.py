@@ -31,7 +31,8 @@ from choreographer_sim.mission_file import Mission, MissionError, Pose, load_mis
 #: choreographer dynamic parameters for each mission planner parameter
 PUSHED = {"time_step_s": "plan_time_step_s", "num_knots": "plan_num_knots", "max_iterations": "plan_max_iterations",
           "osqp_max_iter": "plan_osqp_max_iter", "osqp_eps_abs": "plan_osqp_eps_abs", "osqp_eps_rel": "plan_osqp_eps_rel",
-          "convergence_tolerance": "plan_convergence_tolerance", "initial_guess": "plan_initial_guess"}
+          "convergence_tolerance": "plan_convergence_tolerance", "initial_guess": "plan_initial_guess",
+          "model_path": "plan_model_path"}
 MOTION_SUCCESS = (1, 2)  # SUCCESS, ALREADY_THERE
 TOLERANCE_CODES = range(-26, -21)  # TOLERANCE_VIOLATION_*
 CANCELLED = -38

@@ -15,10 +15,11 @@ Schema (YAML)::
     dock:   {position: [x,y,z], orientation: [qx,qy,qz,qw]}   # where the robot starts
     undock: {position, orientation}  # first pose out of the dock
     home:   {position, orientation}
-    modes: {cold: cold, warm: nn}    # initial guess used for each mode (warm may be nn | auto | geometric)
+    modes: {cold: cold, warm: nn}    # initial guess used for each mode (warm may be nn | nn_set | auto | geometric)
     planner: scp                     # choreographer planner for the trajectories
     fallback_planner: trapezoidal    # used to recover to HOME after an abort
     defaults: {time_step_s: 0.5, max_iterations: 15, ...}     # planner parameters for every plan
+                                     # (model_path: a warm-start model prefix, either architecture)
     abort: {on_localization_loss: true, on_tolerance_violation: true}
     trajectories:
       - id: T01
@@ -49,6 +50,8 @@ MODES = ("cold", "warm")
 PLANNER_PARAMETERS = {"time_step_s", "num_knots", "max_iterations", "osqp_max_iter", "osqp_eps_abs", "osqp_eps_rel",
                       "convergence_tolerance", "max_time", "robot_radius", "clearance", "initial_guess", "model_path"}
 FAULT_TYPES = ("localization_loss",)
+#: initial guesses a mode may use (``nn``: the paper's MLP; ``nn_set``: the obstacle-set model)
+GUESSES = ("cold", "nn", "nn_set", "auto", "geometric")
 
 
 class MissionError(ValueError):
@@ -150,8 +153,23 @@ def _params(data: Any, name: str) -> dict[str, Any]:
     for key, value in data.items():
         if isinstance(value, float) and not math.isfinite(value):
             raise MissionError(f"{name}.{key}", "must be finite")
+        if key == "initial_guess" and value not in GUESSES:
+            raise MissionError(f"{name}.{key}", f"unknown initial guess '{value}' ({' | '.join(GUESSES)})")
+        if key == "model_path":
+            reason = _model_path_problem(value)
+            if reason:
+                raise MissionError(f"{name}.{key}", reason)
         out[key] = value
     return out
+
+
+def _model_path_problem(value: Any) -> str | None:
+    """Why ``value`` is not a usable warm-start model prefix (None when it is, or empty = shipped model)."""
+    if not isinstance(value, str):
+        return f"expected a string (model prefix), got {type(value).__name__}"
+    from planner_scp.node_logic import PARAMETERS
+
+    return PARAMETERS["model_path"].check(value)
 
 
 def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
@@ -168,8 +186,8 @@ def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
     undock = _pose(data["undock"], "undock", env, radius) if "undock" in data else dock
     modes = dict(_keys(data.get("modes") or {"cold": "cold", "warm": "nn"}, set(MODES), "modes"))
     for mode, guess in modes.items():
-        if guess not in ("cold", "nn", "auto", "geometric"):
-            raise MissionError(f"modes.{mode}", f"unknown initial guess '{guess}' (cold | nn | auto | geometric)")
+        if guess not in GUESSES:
+            raise MissionError(f"modes.{mode}", f"unknown initial guess '{guess}' ({' | '.join(GUESSES)})")
     abort = _keys(data.get("abort") or {}, {"on_localization_loss", "on_tolerance_violation"}, "abort")
     trajs_d = data["trajectories"]
     if not isinstance(trajs_d, Sequence) or isinstance(trajs_d, str) or not trajs_d:

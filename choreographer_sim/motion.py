@@ -97,7 +97,8 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
               _range(1e-12, 10.0, (-1.0,))),
     ParamSpec("plan_num_knots", -1, "int", "pushed as num_knots (0: from the time step)", _range(0, 2000, (-1,))),
     ParamSpec("plan_time_step_s", -1.0, "double", "pushed as time_step_s", _range(1e-3, 10.0, (-1.0,))),
-    ParamSpec("plan_initial_guess", "", "string", "pushed as initial_guess (cold, nn, auto)"),
+    ParamSpec("plan_initial_guess", "", "string", "pushed as initial_guess (cold, nn, nn_set, auto)"),
+    ParamSpec("plan_model_path", "", "string", "pushed as model_path (warm-start model prefix)"),
 ]}
 
 _TYPES = {"bool": (bool,), "int": (int,), "double": (float,), "string": (str,), "double_array": (list, tuple)}
@@ -119,8 +120,8 @@ def validate_parameter(name: str, value: Any, flight_modes: Mapping[str, FlightM
         return f"{name} must be a {spec.kind}, got {type(value).__name__} {value!r}"
     if name == "flight_mode" and flight_modes is not None and value not in flight_modes:
         return f"flight_mode must be one of {', '.join(flight_modes)}; got '{value}'"
-    if name == "plan_initial_guess" and value not in ("", "cold", "nn", "auto"):
-        return f"plan_initial_guess must be empty, cold, nn or auto; got '{value}'"
+    if name == "plan_initial_guess" and value not in ("", "cold", "nn", "nn_set", "auto"):
+        return f"plan_initial_guess must be empty, cold, nn, nn_set or auto; got '{value}'"
     reason = spec.check(value)
     return f"{name} {reason}" if reason else None
 
@@ -151,7 +152,8 @@ def plan_limits(values: Mapping[str, Any], mode: FlightMode) -> tuple[dict[str, 
 _OVERRIDES = (("plan_max_iterations", "max_iterations"), ("plan_osqp_max_iter", "osqp_max_iter"),
               ("plan_osqp_eps_abs", "osqp_eps_abs"), ("plan_osqp_eps_rel", "osqp_eps_rel"),
               ("plan_convergence_tolerance", "convergence_tolerance"), ("plan_num_knots", "num_knots"),
-              ("plan_time_step_s", "time_step_s"), ("plan_initial_guess", "initial_guess"))
+              ("plan_time_step_s", "time_step_s"), ("plan_initial_guess", "initial_guess"),
+              ("plan_model_path", "model_path"))
 
 
 def planner_overrides(values: Mapping[str, Any]) -> dict[str, Any]:

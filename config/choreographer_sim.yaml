@@ -35,7 +35,8 @@ choreographer:
     plan_convergence_tolerance: -1.0
     plan_num_knots: -1
     plan_time_step_s: -1.0
-    plan_initial_guess: ""
+    plan_initial_guess: ""        # cold | nn | nn_set | auto
+    plan_model_path: ""           # warm-start model prefix (either architecture)
 
 simulator:
   ros__parameters:

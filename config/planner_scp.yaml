@@ -20,8 +20,8 @@ planner_scp:
     horizon_s: 20.0
     horizon_margin: 1.5
     # warm start
-    initial_guess: cold           # cold | nn | auto
-    model_path: ""                # empty: the model shipped in the package
+    initial_guess: cold           # cold | nn (paper's MLP) | nn_set (obstacle-set model) | auto
+    model_path: ""                # empty: the model shipped in the package for that kind (either architecture)
     # how close the trajectory must end to the goal
     goal_tolerance_pos: 0.01      # m
     goal_tolerance_att: 0.01      # rad

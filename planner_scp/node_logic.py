@@ -46,8 +46,9 @@ if TYPE_CHECKING:
 #: Name the planner registers under (Astrobee: node ``planner_<name>``, topics ``mob/planner_<name>/plan``).
 PLANNER_NAME = "scp"
 PLANNER_DESCRIPTION = "GuSTO SCP planner (OSQP subproblems, learned warm start)"
-#: Initial-guess kinds the ``initial_guess`` parameter accepts.
-INITIAL_GUESSES = ("cold", "nn", "auto")
+#: Initial-guess kinds the ``initial_guess`` parameter accepts (``nn``: the paper's MLP, ``nn_set``: the
+#: obstacle-set model that sees every obstacle; both use ``model_path`` when it is set).
+INITIAL_GUESSES = ("cold", "nn", "auto", "nn_set")
 HORIZON_RULES = ("auto", "fixed")
 #: Astrobee's FlightUtil MIN_CONTROL_RATE: setpoints at least this often.
 MIN_CONTROL_RATE_HZ = 1.0
@@ -156,8 +157,8 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
               _one_of(HORIZON_RULES)),
     ParamSpec("horizon_s", 20.0, "double", "horizon when horizon_rule is 'fixed', s", _float_in(0.0, 3600.0, lo_open=True)),
     ParamSpec("horizon_margin", 1.5, "double", "margin of the 'auto' horizon rule", _float_in(1.0, 10.0)),
-    ParamSpec("initial_guess", "cold", "string", "initial guess: cold | nn | auto", _one_of(INITIAL_GUESSES)),
-    ParamSpec("model_path", "", "string", "warm-start model weights; empty = the shipped model", _check_model_path),
+    ParamSpec("initial_guess", "cold", "string", "initial guess: cold | nn | nn_set | auto", _one_of(INITIAL_GUESSES)),
+    ParamSpec("model_path", "", "string", "warm-start model weights (either architecture); empty = the shipped model of the guess kind", _check_model_path),
     ParamSpec("goal_tolerance_pos", 0.01, "double", "distance the trajectory may end from the goal, m",
               _float_in(0.0, 1.0, lo_open=True)),
     ParamSpec("goal_tolerance_att", 0.01, "double", "attitude error the trajectory may end with, rad",
@@ -449,7 +450,7 @@ def _limit_torch_threads() -> None:
 def choose_initial_guess(problem: PlanProblem, kind: str, model_path: str = "") -> tuple[Any, str, str]:
     """(initial_guess argument for ``gusto.plan``, kind actually used, note).
 
-    ``cold`` is passed through. For ``nn``/``auto`` the learned provider is asked here, and any
+    ``cold`` is passed through. For ``nn``/``nn_set``/``auto`` the learned provider is asked here, and any
     failure (module missing, model file unreadable, prediction not finite) falls back to the cold
     guess with the reason in ``note``, so that a broken model never costs a plan.
     """
