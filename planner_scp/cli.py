@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="solve one problem file and write the solution file")
     solve.add_argument("problem", help="problem file (YAML or JSON)")
     solve.add_argument("-o", "--output", help="solution file (JSON) to write")
-    solve.add_argument("--initial-guess", default="cold", help="cold | nn | auto (default: cold)")
+    solve.add_argument("--initial-guess", default="cold", help="cold | nn | nn_set | auto | geometric (default: cold)")
     solve.add_argument("--num-knots", type=int, help="override the problem's N")
     solve.add_argument("--horizon", type=float, help="override the problem's horizon (s)")
     solve.add_argument("--set", action="append", type=_parse_override, metavar="NAME=VALUE",
