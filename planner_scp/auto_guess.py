@@ -13,6 +13,14 @@ Each is scored on what makes GuSTO's first iterations expensive, all in the QP's
 ``score = w_collision * depth + residual + limits + w_cost * cost``; the lowest score wins and
 its kind is reported as ``auto:<kind>`` in the plan result (and from there in the node's status
 and the bags).
+
+Except on a *convex* problem (no keep-out box and no attitude change beyond the goal tolerance):
+translation is linear, and the cold guess's attitude (constant, at rest) is exactly the optimal
+one, so the first subproblem linearised at the cold guess *is* the problem. Every guess then
+converges in the same two SCP iterations and differs only in where ADMM starts; measured over
+200 such problems the cold start is as good as any other (N = 40: cold 629 QP iterations, network
+651, cubic fit of the solution 646; ``bench/learning/n40-duals``) and any other pick is worse
+than cold on a third to a half of the instances. ``auto`` takes the cold guess there.
 """
 
 from __future__ import annotations
@@ -81,8 +89,20 @@ def candidates(problem: PlanProblem) -> list[tuple[str, Trajectory]]:
     return out
 
 
+def is_convex(problem: PlanProblem) -> bool:
+    """No keep-out box and no attitude change beyond the goal tolerance: GuSTO's QP is the problem."""
+    from planner_scp.quaternion import angle_between
+
+    return not problem.obstacles and float(angle_between(problem.start.orientation, problem.goal.orientation)
+                                           ) <= problem.goal_attitude_tolerance
+
+
 def auto_guess(problem: PlanProblem) -> tuple[Trajectory, str]:
-    """The best-scoring candidate and ``auto:<kind>``."""
+    """The best-scoring candidate and ``auto:<kind>`` (the cold guess on a convex problem)."""
+    if is_convex(problem):
+        from planner_scp.guesses import cold_guess
+
+        return cold_guess(problem), "auto:cold"
     scored = [(score(problem, traj, kind), traj) for kind, traj in candidates(problem)]
     best, traj = min(scored, key=lambda item: item[0].total)
     return traj, f"auto:{best.kind}"

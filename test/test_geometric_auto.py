@@ -55,3 +55,14 @@ def test_auto_scores_and_reports_the_winner(iss_obstacle):
     assert geo.total < cold.total
     res = plan(iss_obstacle, initial_guess="auto")
     assert res.solved and res.initial_guess.startswith("auto:") and res.initial_guess != "auto:cold"
+
+
+def test_auto_takes_the_cold_guess_on_a_convex_problem(iss_translation, iss_rotation, iss_obstacle):
+    from planner_scp.auto_guess import is_convex
+
+    # no box and no attitude change: the QP linearised at the straight line is the problem itself
+    assert is_convex(iss_translation) and not is_convex(iss_rotation) and not is_convex(iss_obstacle)
+    res = plan(iss_translation, initial_guess="auto")
+    assert res.solved and res.initial_guess == "auto:cold"
+    assert np.allclose(res.initial_trajectory.x, cold_guess(iss_translation).x)
+    assert plan(iss_rotation, initial_guess="auto").initial_guess != "auto:cold"
