@@ -13,6 +13,8 @@ planner_scp:
     osqp_eps_abs: 1.0e-4          # the core's default: ADMM to 1e-4, then solution polishing
     osqp_eps_rel: 1.0e-4
     convergence_tolerance: 1.0e-3 # accepted SCP step (scaled max-norm) that counts as converged
+    dual_warm_start: true         # first QP: multipliers estimated from the guess (false: zero, as flown)
+    dual_restart: true            # re-estimate them after each accepted SCP step
     # discretisation and horizon
     num_knots: 100                # N intervals; 0 = ceil(horizon / time_step_s)
     time_step_s: 0.2              # used when num_knots is 0

@@ -149,6 +149,10 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
     ParamSpec("osqp_eps_rel", 1e-4, "double", "OSQP relative tolerance", _float_in(0.0, 1.0)),
     ParamSpec("convergence_tolerance", 1e-3, "double",
               "accepted SCP step (scaled max-norm) that counts as converged", _float_in(0.0, 10.0, lo_open=True)),
+    ParamSpec("dual_warm_start", True, "bool",
+              "first QP: OSQP multipliers estimated from the initial guess (false: zero, as flown)"),
+    ParamSpec("dual_restart", True, "bool",
+              "after an accepted SCP step: multipliers re-estimated for the new linearisation"),
     ParamSpec("num_knots", 100, "int", "N, the number of time intervals; 0 = ceil(horizon / time_step_s)",
               _int_in(MIN_KNOTS, MAX_KNOTS, allow=(0,))),
     ParamSpec("time_step_s", 0.2, "double", "time step used when num_knots is 0, s", _float_in(0.0, 10.0, lo_open=True)),
@@ -234,6 +238,8 @@ class PlannerSettings:
             "osqp_eps_abs": self.values["osqp_eps_abs"],
             "osqp_eps_rel": self.values["osqp_eps_rel"],
             "convergence_tolerance": self.values["convergence_tolerance"],
+            "dual_warm_start": self.values["dual_warm_start"],
+            "dual_restart": self.values["dual_restart"],
             "time_limit_s": self.values["max_time"],
         })
 

@@ -70,6 +70,11 @@ def test_settings_snapshot_and_gusto_config():
     assert cfg.max_iterations == 7 and cfg.osqp_eps_abs == 1e-4 and cfg.time_limit_s == 2.0
     with pytest.raises(ProblemError, match="max_iterations"):
         nl.PlannerSettings.from_parameters({"max_iterations": -3})
+    assert cfg.dual_warm_start and cfg.dual_restart  # the core's defaults
+    flight = nl.PlannerSettings.from_parameters({"dual_warm_start": False, "dual_restart": False}).gusto_config()
+    assert not flight.dual_warm_start and not flight.dual_restart
+    with pytest.raises(ProblemError, match="dual_warm_start must be a bool"):
+        nl.PlannerSettings.from_parameters({"dual_warm_start": 1})
 
 
 @pytest.mark.parametrize(("req", "code", "text"), [
