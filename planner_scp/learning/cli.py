@@ -13,7 +13,10 @@ Reproduce the shipped model and the committed figures::
 The obstacle-set model (``nn_set``; bench/eval_set_model.py compares it with the MLP)::
 
     planner-scp dataset datasets/multi-n40 --plan iss:Obs_Multi=1200 --plan granite:Obs_Multi=300
-    planner-scp train datasets/train-n40 datasets/multi-n40 --architecture set -o planner_scp/models/obstacle_set
+    planner-scp dataset datasets/multi-n40-s2 --plan iss:Obs_Multi=1500 --seed 2
+    planner-scp dataset datasets/multi-n40-s3 --plan iss:Obs_Multi=1500 --seed 3
+    planner-scp train datasets/train-n40 datasets/multi-n40 datasets/multi-n40-s2 datasets/multi-n40-s3 \
+        --architecture set --weight-decay 1e-3 --epochs 150 --patience 25 -o planner_scp/models/obstacle_set
 """
 
 from __future__ import annotations
@@ -123,7 +126,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--architecture", choices=("mlp", "set"), default="mlp",
                    help="mlp: the paper's 20-input MLP (one obstacle); set: attention over every obstacle "
                         "(planner_scp.learning.set_model); default mlp")
-    t.add_argument("--set-width", type=int, default=128, help="set model: embedding width (default 128)")
+    t.add_argument("--set-width", type=int, default=64, help="set model: embedding width (default 64)")
     t.add_argument("--set-layers", type=int, default=1, help="set model: self-attention rounds (default 1)")
     t.add_argument("--set-heads", type=int, default=4, help="set model: attention heads (default 4)")
     t.add_argument("--threads", type=int, default=0, help="torch threads for training (default 0: torch's choice)")

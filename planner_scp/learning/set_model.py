@@ -67,7 +67,7 @@ _SEGMENT_SAMPLES = 17
 class SetNetConfig:
     """Sizes of :class:`ObstacleSetNet` (defaults: the shipped ``obstacle_set`` model)."""
 
-    width: int = 128  # pose and token embedding size
+    width: int = 64  # pose and token embedding size
     heads: int = 4
     layers: int = 1  # self-attention rounds among the obstacle tokens before pooling
     head_hidden: tuple[int, ...] = (256, 256)

@@ -56,7 +56,7 @@ class TrainConfig:
     prior: bool = True  # learn the residual from the analytic rest-to-rest guess (targets.prior_coefficients)
     relative_inputs: bool = False  # goal and obstacle relative to the start (model.network_inputs; tried: no gain)
     architecture: str = "mlp"  # "mlp" (WarmStartMLP) or "set" (set_model.ObstacleSetNet)
-    set_width: int = 128  # ObstacleSetNet sizes (architecture "set")
+    set_width: int = 64  # ObstacleSetNet sizes (architecture "set")
     set_layers: int = 1
     set_heads: int = 4
 
