@@ -1,8 +1,9 @@
 """Issue 6: the obstacle-set model (``nn_set``) against the paper's MLP (``nn``) and cold, paired per instance.
 
-Held-out sets at N = 40 (seed 1000; training used seed 1, and the multi-obstacle training category
-``Obs_Multi`` draws from its own random stream): the sampler's ``Obs_Seen`` and ``Obs_OOD`` in both
-environments, and the harder ISS sets of bench/eval_auto.py (``Obs_Line``: one box on the straight
+Held-out sets at N = 40 (seed 1000; training used seeds 1-3, and the multi-obstacle training category
+``Obs_Multi`` draws from its own random stream; seed 2000 served to choose between candidate models):
+the sampler's ``Trans+RotOnly`` (no obstacle: the set model sees an empty set), ``Obs_Seen`` and
+``Obs_OOD`` in both environments, and the harder ISS sets of bench/eval_auto.py (``Obs_Line``: one box on the straight
 line; ``Obs_2``/``Obs_3``: two and three boxes). Every instance is solved three times from the same
 problem -- cold, MLP warm start, set-model warm start -- through ``gusto.plan`` with the default
 ``GustoConfig``. One process, sequential (one core); writes bench/results/set_model_eval.json
@@ -36,8 +37,8 @@ from planner_scp.learning.warm_start import (
     predict,
 )
 
-SETS = (("iss", "Obs_Seen"), ("granite", "Obs_Seen"), ("iss", "Obs_OOD"), ("granite", "Obs_OOD"),
-        ("iss", "Obs_Line"), ("iss", "Obs_2"), ("iss", "Obs_3"))
+SETS = (("iss", "Trans+RotOnly"), ("granite", "Trans+RotOnly"), ("iss", "Obs_Seen"), ("granite", "Obs_Seen"),
+        ("iss", "Obs_OOD"), ("granite", "Obs_OOD"), ("iss", "Obs_Line"), ("iss", "Obs_2"), ("iss", "Obs_3"))
 METHODS = ("cold", "nn", "nn_set")
 HARD = ("Obs_Line", "Obs_2", "Obs_3")
 
