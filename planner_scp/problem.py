@@ -449,7 +449,20 @@ def read_mapping(path: str | Path, field_name: str) -> Mapping[str, Any]:
                            f"{str(exc).splitlines()[0]}") from None
     if not isinstance(data, Mapping):
         raise ProblemError(field_name, f"{path} must contain a mapping at top level")
+    _check_keys(data, field_name, path)
     return data
+
+
+def _check_keys(node: Any, where: str, path: str | Path) -> None:
+    """Every mapping key in the file is a string (YAML also allows null, numbers, lists: ``? : 1``)."""
+    if isinstance(node, Mapping):
+        for key, value in node.items():
+            if not isinstance(key, str):
+                raise ProblemError(where, f"{path}: key {key!r} is not a string")
+            _check_keys(value, f"{where}.{key}", path)
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            _check_keys(value, f"{where}[{i}]", path)
 
 
 _PROBLEM_KEYS = {"name", "environment", "start", "goal", "obstacles", "limits", "horizon_s", "num_knots",

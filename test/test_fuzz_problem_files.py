@@ -5,7 +5,7 @@ import json
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from planner_scp.problem import PlanProblem, ProblemError, load_problem, problem_from_dict
@@ -76,6 +76,7 @@ def test_plausible_problems_validate_consistently(seed, env, with_obstacle):
 
 @settings(max_examples=60, deadline=None)
 @given(st.binary(max_size=200))
+@example(b"?")  # YAML {None: None}: found by this test on a fresh clone
 def test_arbitrary_file_bytes(tmp_path_factory, blob):
     path = tmp_path_factory.mktemp("fz") / "p.yaml"
     path.write_bytes(blob)

@@ -93,6 +93,13 @@ def test_malformed_files(tmp_path):
     listy.write_text("[1, 2]")
     with pytest.raises(ProblemError, match="mapping"):
         load_problem(listy)
+    # YAML keys need not be strings: a null, numeric or mixed key set must not reach the key checks
+    for text, field in (("?\n", "problem"), ("start: {1: 2, position: [0, 0, 0]}\n", "problem.start"),
+                        ("obstacles: [{2: 3}]\n", "problem.obstacles[0]")):
+        bad.write_text(text)
+        with pytest.raises(ProblemError, match="is not a string") as err:
+            load_problem(bad)
+        assert err.value.field == field
 
 
 def test_round_trip_through_dict(tmp_path):
