@@ -1,7 +1,8 @@
 """Probe: how much of a plan's QP work a *primal-only* warm start can ever remove (evidence for the solver).
 
 GuSTO's first QP is warm-started with the guess's states and controls and zero duals
-(``ConvexSubproblem.warm_start_from``). This probe solves seeded problems cold, then again from
+(``ConvexSubproblem.warm_start_from``; the solver's own dual warm start, added since, is switched
+off here so that the probe measures what it did then). This probe solves seeded problems cold, then again from
 their own converged solution (the evaluation's oracle row) with zero duals, and once more with
 the duals of the cold run's last QP as well. It patches the solver *in this process only* (it
 records OSQP's last ``y`` and passes it to ``warm_start``); the package is not changed.
@@ -34,8 +35,8 @@ def _recording_solve(self, *args, **kwargs):
     return res
 
 
-def _warm_with_duals(self, x, u):
-    _warm(self, x, u)
+def _warm_with_duals(self, x, u, estimate_duals=False):
+    _warm(self, x, u, estimate_duals=False)
     y = _inject.get("y")
     if y is not None and y.shape == (self.n_rows,):
         z = np.zeros(self.nz)
@@ -52,7 +53,7 @@ def main() -> None:
     args = parser.parse_args()
     osqp.OSQP.solve = _recording_solve
     qpm.ConvexSubproblem.warm_start_from = _warm_with_duals
-    config = GustoConfig()
+    config = GustoConfig(dual_warm_start=False, dual_restart=False)  # the solver this probe was written for
     rows = []
     for env in ("iss", "granite"):
         for cat in ("TransOnly", "Trans+RotOnly", "Obs_Seen"):
