@@ -200,8 +200,6 @@ class ConvexSubproblem:
         matrix = self._matrix()
         #: wall time spent inside OSQP calls (setup, update, warm_start, solve) not yet reported
         self.osqp_time_s = 0.0
-        #: wall time of the last :meth:`estimate_duals` (outside OSQP)
-        self.dual_estimate_time_s = 0.0
         self._last_z: np.ndarray | None = None  # scaled solution of the last solve
         t0 = time.perf_counter()
         self.solver = osqp.OSQP()
@@ -490,7 +488,6 @@ class ConvexSubproblem:
         """
         if not np.all(np.isfinite(z)):
             return np.zeros(self.n_rows)
-        t0 = time.perf_counter()
         a = sp.csr_matrix(self._matrix())
         az = a @ z
         grad = self.P @ z + self.q
@@ -514,7 +511,6 @@ class ConvexSubproblem:
         y[(at_upper & (y < 0)) | (at_lower & (y > 0))] = 0.0
         if not np.all(np.isfinite(y)):
             y = np.zeros(self.n_rows)
-        self.dual_estimate_time_s = time.perf_counter() - t0
         return y
 
     def solve(self) -> QPSolution:
