@@ -9,6 +9,7 @@ One module per job (the paper's Algorithm 2 and Table I):
 * :mod:`~planner_scp.learning.targets`   time-normalised target units and the analytic rest-to-rest prior;
 * :mod:`~planner_scp.learning.polyfit`   cubic fits in normalised time (76 coefficients), evaluation on any grid;
 * :mod:`~planner_scp.learning.model`     the 20-256-512-256-76 MLP, its normalisation and its files;
+* :mod:`~planner_scp.learning.set_model` the obstacle-set model (attention over any number of boxes, ``nn_set``);
 * :mod:`~planner_scp.learning.train`     MSE/Adam training with a seeded split and early stopping;
 * :mod:`~planner_scp.learning.warm_start` the ``nn`` initial guess (shipped model, any N and horizon);
 * :mod:`~planner_scp.learning.evaluate`  paired cold/warm/oracle evaluation, statistics, Markdown;
