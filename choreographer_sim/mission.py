@@ -128,9 +128,24 @@ class MissionRunner:
             raise MissionError("parameters", "; ".join(bad))
 
     def _pushed(self, overrides: dict[str, Any], initial_guess: str) -> dict[str, Any]:
+        """The choreographer's plan_* values for one trajectory's mode: every pushed planner parameter.
+
+        One that neither the mission's defaults nor the trajectory set is pushed at the planner's
+        own default (the model path: the shipped model of the chosen guess), so that an override of
+        an earlier trajectory (an iteration limit, a model) cannot silently carry over to this one.
+        """
+        from planner_scp.node_logic import PARAMETERS as PLANNER_PARAMETERS
+
         params = {**self.mission.defaults, **overrides, "initial_guess": initial_guess}
         if "time_step_s" in params and "num_knots" not in params:
             params["num_knots"] = 0  # N from the time step (the planner's rule: N = ceil(T / dt))
+        for key in PUSHED:
+            if key not in params:
+                params[key] = PLANNER_PARAMETERS[key].default
+        if not params["model_path"]:
+            from planner_scp.learning.warm_start import default_model_path, default_set_model_path
+
+            params["model_path"] = str(default_set_model_path() if initial_guess == "nn_set" else default_model_path())
         out: dict[str, Any] = {}
         for key, value in params.items():
             if key in PUSHED:

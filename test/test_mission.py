@@ -137,3 +137,21 @@ def test_unreadable_mission_and_zone_files_name_the_field(tmp_path):
     bad.write_text("- just\n- a list\n")
     with pytest.raises(MissionError, match="mapping"):
         load_mission(bad)
+
+
+def test_a_trajectory_override_does_not_carry_over_to_the_next():
+    from planner_scp.learning.warm_start import default_model_path, default_set_model_path
+
+    runner = MissionRunner(load_mission(SHORT))
+    first = runner._pushed({"osqp_max_iter": 500, "model_path": "runs/other", "max_iterations": 5}, "nn")
+    assert (first["plan_osqp_max_iter"], first["plan_model_path"], first["plan_max_iterations"]) == (500, "runs/other", 5)
+    # the next trajectory pushes the planner's defaults where the mission sets none and its own defaults
+    # (max_iterations: 12) where it does: nothing of the first one stays in the choreographer
+    second = runner._pushed({}, "cold")
+    assert second["plan_osqp_max_iter"] == 4000 and second["plan_max_iterations"] == 12
+    assert second["plan_osqp_eps_abs"] == 1e-4 and isinstance(second["plan_osqp_eps_abs"], float)
+    assert second["plan_model_path"] == str(default_model_path())
+    assert runner._pushed({}, "nn_set")["plan_model_path"] == str(default_set_model_path())
+    assert set(second) == {f"plan_{k}" for k in ("time_step_s", "num_knots", "max_iterations", "osqp_max_iter",
+                                                  "osqp_eps_abs", "osqp_eps_rel", "convergence_tolerance",
+                                                  "initial_guess", "model_path")}
