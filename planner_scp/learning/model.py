@@ -201,15 +201,9 @@ class WarmStartModel:
     # ------------------------------------------------------------------ files
     def save(self, prefix: str | Path, extra: dict[str, Any] | None = None) -> tuple[Path, Path]:
         """Write ``PREFIX.pt`` and ``PREFIX.json`` atomically; returns both paths."""
-        prefix = Path(prefix)
-        prefix.parent.mkdir(parents=True, exist_ok=True)
-        pt, js = prefix.with_suffix(".pt"), prefix.with_suffix(".json")
-        state = {k: v.detach().clone().contiguous() for k, v in self.net.state_dict().items()}
-        _atomic(pt, lambda fh: torch.save(state, fh), binary=True)
         meta = dict(self.metadata)
         meta.update(extra or {})
         meta.update({
-            "format": FORMAT,
             "architecture": {"class": "WarmStartMLP", "sizes": list(self.net.sizes), "activation": "relu",
                              "init": "he-uniform weights, zero biases"},
             "inputs": {"names": list(FEATURE_NAMES), "no_obstacle": NO_OBSTACLE, "frame": self.input_frame,
@@ -219,35 +213,62 @@ class WarmStartModel:
                         "prior": self.prior,
                         "prediction": "coefficients = prior(features) + denormalise(network(normalised features))"},
             "normalisation": self.norm.to_dict(),
-            "weights_file": pt.name,
-            "weights_sha256": hashlib.sha256(pt.read_bytes()).hexdigest(),
         })
-        self.metadata = meta
-        _atomic(js, lambda fh: fh.write(json.dumps(meta, indent=1, sort_keys=True).encode()), binary=True)
+        pt, js, self.metadata = write_model_files(prefix, self.net, meta)
         return pt, js
 
     @staticmethod
     def load(path: str | Path, check_hash: bool = True) -> WarmStartModel:
         """Load ``PREFIX`` (or ``PREFIX.pt`` / ``PREFIX.json``) without executing pickled code."""
-        path = Path(path)
-        prefix = path.with_suffix("") if path.suffix in (".pt", ".json") else path
-        js, pt = prefix.with_suffix(".json"), prefix.with_suffix(".pt")
-        meta = json.loads(js.read_text())
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"{js}: not a warm-start model sidecar (format {meta.get('format')!r}, expected {FORMAT})")
-        raw = pt.read_bytes()
-        if check_hash and meta.get("weights_sha256") and hashlib.sha256(raw).hexdigest() != meta["weights_sha256"]:
-            raise ValueError(f"{pt} does not match its sidecar {js.name} (weights hash differs)")
+        meta, pt, js = read_model_files(path, check_hash)
         cls = meta.get("architecture", {}).get("class", "WarmStartMLP")
         if cls != "WarmStartMLP":
             raise ValueError(f"{js}: architecture {cls!r} is not the MLP; load it with planner_scp.learning.model.load_model")
+        return WarmStartModel.from_files(meta, pt)
+
+    @staticmethod
+    def from_files(meta: dict[str, Any], pt: Path) -> WarmStartModel:
+        """Build from an already read and checked sidecar and its weights file."""
         sizes = meta["architecture"]["sizes"]
         net = WarmStartMLP(sizes[0], tuple(sizes[1:-1]), sizes[-1])
-        state = torch.load(pt, map_location="cpu", weights_only=True)
-        net.load_state_dict(state)
+        net.load_state_dict(torch.load(pt, map_location="cpu", weights_only=True))
         prior = meta.get("outputs", {}).get("prior")
         frame = meta.get("inputs", {}).get("frame", "world")
         return WarmStartModel(net, Normalisation.from_dict(meta["normalisation"]), meta, prior, frame)
+
+
+def _model_paths(path: str | Path) -> tuple[Path, Path]:
+    """``(PREFIX.pt, PREFIX.json)`` of a prefix or of either file."""
+    path = Path(path)
+    prefix = path.with_suffix("") if path.suffix in (".pt", ".json") else path
+    return prefix.with_suffix(".pt"), prefix.with_suffix(".json")
+
+
+def write_model_files(prefix: str | Path, net: nn.Module, meta: dict[str, Any]) -> tuple[Path, Path, dict[str, Any]]:
+    """Write ``net``'s state_dict and the sidecar ``meta`` (plus format, file name and weights hash)
+    atomically; returns both paths and the sidecar as written. Any architecture."""
+    pt, js = _model_paths(prefix)
+    pt.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().clone().contiguous() for k, v in net.state_dict().items()}
+    with atomic_open(pt, "wb") as fh:
+        torch.save(state, fh)
+    meta = {**meta, "format": FORMAT, "weights_file": pt.name,
+            "weights_sha256": hashlib.sha256(pt.read_bytes()).hexdigest()}
+    with atomic_open(js, "wb") as fh:
+        fh.write(json.dumps(meta, indent=1, sort_keys=True).encode())
+    return pt, js, meta
+
+
+def read_model_files(path: str | Path, check_hash: bool = True) -> tuple[dict[str, Any], Path, Path]:
+    """``(sidecar, PREFIX.pt, PREFIX.json)``: the sidecar must be this format and, with
+    ``check_hash``, the weights must match its hash. Any architecture."""
+    pt, js = _model_paths(path)
+    meta = json.loads(js.read_text())
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{js}: not a warm-start model sidecar (format {meta.get('format')!r}, expected {FORMAT})")
+    if check_hash and meta.get("weights_sha256") and hashlib.sha256(pt.read_bytes()).hexdigest() != meta["weights_sha256"]:
+        raise ValueError(f"{pt} does not match its sidecar {js.name} (weights hash differs)")
+    return meta, pt, js
 
 
 def load_model(path: str | Path, check_hash: bool = True) -> WarmStartModel | SetWarmStartModel:
@@ -257,24 +278,12 @@ def load_model(path: str | Path, check_hash: bool = True) -> WarmStartModel | Se
     obstacle-set model (:mod:`planner_scp.learning.set_model`). Both expose ``encode(problem)``,
     ``predict(inputs)`` and ``prior_of(inputs)``, so the warm start uses either unchanged.
     """
-    path = Path(path)
-    prefix = path.with_suffix("") if path.suffix in (".pt", ".json") else path
-    js, pt = prefix.with_suffix(".json"), prefix.with_suffix(".pt")
-    meta = json.loads(js.read_text())
-    if meta.get("format") != FORMAT:
-        raise ValueError(f"{js}: not a warm-start model sidecar (format {meta.get('format')!r}, expected {FORMAT})")
+    meta, pt, js = read_model_files(path, check_hash)
     cls = meta.get("architecture", {}).get("class", "WarmStartMLP")
     if cls == "WarmStartMLP":
-        return WarmStartModel.load(prefix, check_hash)
+        return WarmStartModel.from_files(meta, pt)
     from planner_scp.learning.set_model import ARCHITECTURE, SetWarmStartModel
 
     if cls != ARCHITECTURE:
         raise ValueError(f"{js}: unknown architecture class {cls!r} (known: WarmStartMLP, {ARCHITECTURE})")
-    if check_hash and meta.get("weights_sha256") and hashlib.sha256(pt.read_bytes()).hexdigest() != meta["weights_sha256"]:
-        raise ValueError(f"{pt} does not match its sidecar {js.name} (weights hash differs)")
     return SetWarmStartModel.from_files(meta, pt)
-
-
-def _atomic(path: Path, write, binary: bool = True) -> None:
-    with atomic_open(path, "wb" if binary else "w") as fh:
-        write(fh)

@@ -35,8 +35,6 @@ sidecar's ``architecture.class`` is ``ObstacleSetNet`` and
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,10 +43,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from planner_scp.atomic import atomic_open
 from planner_scp.learning import polyfit
 from planner_scp.learning.features import FEATURE_NAMES, encode
-from planner_scp.learning.model import FORMAT, Normalisation
+from planner_scp.learning.model import Normalisation, write_model_files
 from planner_scp.learning.targets import PRIOR_NAME, prior_coefficients
 from planner_scp.problem import PlanProblem
 
@@ -266,18 +263,11 @@ class SetWarmStartModel:
     # ------------------------------------------------------------------ files
     def save(self, prefix: str | Path, extra: dict[str, Any] | None = None) -> tuple[Path, Path]:
         """Write ``PREFIX.pt`` and ``PREFIX.json`` atomically; returns both paths."""
-        prefix = Path(prefix)
-        prefix.parent.mkdir(parents=True, exist_ok=True)
-        pt, js = prefix.with_suffix(".pt"), prefix.with_suffix(".json")
-        state = {k: v.detach().clone().contiguous() for k, v in self.net.state_dict().items()}
-        with atomic_open(pt, "wb") as fh:
-            torch.save(state, fh)
         meta = dict(self.metadata)
         meta.update(extra or {})
         cfg = asdict(self.net.config)
         cfg["head_hidden"] = list(cfg["head_hidden"])
         meta.update({
-            "format": FORMAT,
             "architecture": {"class": ARCHITECTURE, **cfg, "activation": "relu",
                              "pooling": "multi-head attention, query from the pose embedding, learned null token",
                              "init": "he-uniform weights, zero biases (linear layers outside attention)"},
@@ -291,12 +281,8 @@ class SetWarmStartModel:
                         "prediction": "coefficients = prior(pose) + denormalise(network(normalised pose, tokens))"},
             "normalisation": self.norm.to_dict(),
             "token_normalisation": self.token_norm.to_dict(),
-            "weights_file": pt.name,
-            "weights_sha256": hashlib.sha256(pt.read_bytes()).hexdigest(),
         })
-        self.metadata = meta
-        with atomic_open(js, "wb") as fh:
-            fh.write(json.dumps(meta, indent=1, sort_keys=True).encode())
+        pt, js, self.metadata = write_model_files(prefix, self.net, meta)
         return pt, js
 
     @staticmethod
