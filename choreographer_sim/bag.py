@@ -13,9 +13,11 @@ Crash safety. Messages are buffered in the current MCAP chunk and written out by
 provisional *tail* - a DataEnd record and a Footer whose summary offset is 0 - and rewrites
 metadata.yaml atomically. MCAP readers (rosbags, the mcap CLI, rosbag2's mcap plugin) read a file
 with such a footer by scanning it, so a run killed with SIGKILL between flushes leaves a bag that
-opens as it is and holds everything up to the last flush (at most one flush period lost). The next
-write simply overwrites the provisional tail; :meth:`BagWriter.close` writes the real summary.
-Only a kill during the few microseconds of a flush can leave a torn tail: :func:`repair` (CLI:
+opens as it is and holds everything up to the last flush (at most one flush period lost). Between
+flushes the writer's bytes (chunks, schemas and channels of topics that appear) stay in memory;
+each flush writes them and a new tail over the old one in a single write, and
+:meth:`BagWriter.close` writes the real summary. Only a kill inside that one system call can leave
+a torn tail: :func:`repair` (CLI:
 ``python -m choreographer_sim.recorder repair <bag>``) then rewrites the file from its intact
 records, like ``mcap recover``, and regenerates metadata.yaml.
 
@@ -57,40 +59,46 @@ def _provisional_tail() -> bytes:
 
 
 class _TailFile:
-    """A file whose logical end excludes the provisional tail written after each flush.
+    """A file whose bytes reach the disk only together with a provisional tail behind them.
 
-    Deliberately not an io.RawIOBase: the mcap Writer would wrap that in a BufferedWriter, whose
-    buffer would hide bytes from :meth:`finish`'s truncation.
+    The mcap Writer's bytes collect in memory; :meth:`write_tail` (every flush) writes them and a
+    fresh tail in *one* write at the data's end, over the previous tail. So the file on disk is
+    always the data up to the last flush plus a valid tail, except if the process dies inside that
+    single system call. Deliberately not an io.RawIOBase: the mcap Writer would wrap that in a
+    BufferedWriter of its own.
     """
 
     def __init__(self, path: Path) -> None:
-        self._f = path.open("xb")
-        self._end = 0
-        self._tail_written = False
+        self._f = path.open("xb", buffering=0)
+        self._end = 0  # bytes of data on disk, the tail excluded
+        self._pending = bytearray()
 
     def write(self, data: Any) -> int:
-        if self._tail_written:
-            self._f.seek(self._end)
-            self._tail_written = False
-        n = self._f.write(data)
-        self._end += n
-        return n
+        self._pending += data
+        return len(data)
 
     def tell(self) -> int:
-        return self._end
+        return self._end + len(self._pending)
 
     def flush(self) -> None:
-        self._f.flush()
+        """Nothing reaches the disk without a tail: see :meth:`write_tail`."""
+
+    def _write_at_end(self, blob: bytes) -> None:
+        self._f.seek(self._end)
+        view = memoryview(blob)
+        while view:
+            view = view[self._f.write(view):]
 
     def write_tail(self) -> None:
-        self._f.seek(self._end)
-        self._f.write(_provisional_tail())
-        self._f.flush()
-        self._tail_written = True
+        self._write_at_end(bytes(self._pending) + _provisional_tail())
+        self._end += len(self._pending)
+        self._pending.clear()
 
     def finish(self) -> None:
+        self._write_at_end(bytes(self._pending))
+        self._end += len(self._pending)
+        self._pending.clear()
         self._f.truncate(self._end)
-        self._f.flush()
         os.fsync(self._f.fileno())
         self._f.close()
 
