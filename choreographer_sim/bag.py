@@ -14,7 +14,7 @@ provisional *tail* - a DataEnd record and a Footer whose summary offset is 0 - a
 metadata.yaml atomically. MCAP readers (rosbags, the mcap CLI, rosbag2's mcap plugin) read a file
 with such a footer by scanning it, so a run killed with SIGKILL between flushes leaves a bag that
 opens as it is and holds everything up to the last flush (at most one flush period lost). Between
-flushes the writer's bytes (chunks, schemas and channels of topics that appear) stay in memory;
+flushes whatever the mcap Writer emits stays in memory (it emits a chunk at each flush);
 each flush writes them and a new tail over the old one in a single write, and
 :meth:`BagWriter.close` writes the real summary. Only a kill inside that one system call can leave
 a torn tail: :func:`repair` (CLI:
