@@ -34,6 +34,8 @@ PUSHED = {"time_step_s": "plan_time_step_s", "num_knots": "plan_num_knots", "max
           "convergence_tolerance": "plan_convergence_tolerance", "initial_guess": "plan_initial_guess",
           "model_path": "plan_model_path"}
 MOTION_SUCCESS = (1, 2)  # SUCCESS, ALREADY_THERE
+REST_SPEED = 2e-3  # m/s: after a recovery the next trajectory waits for the robot to be this still
+REST_RATE = 2e-3  # rad/s
 TOLERANCE_CODES = range(-26, -21)  # TOLERANCE_VIOLATION_*
 CANCELLED = -38
 MISSION_TOPICS = ("/mission/event", "/mob/planner_scp/plan/status", "/mob/planner_scp/plan/result",
@@ -85,6 +87,8 @@ class _Telemetry:
         self.lock = threading.Lock()
         self.last_status: dict[str, str] = {}
         self.lost = False
+        self.speed = 0.0  # |v| of the estimate, m/s
+        self.rate = 0.0  # |w| of the estimate, rad/s
         node.create_subscription(DiagnosticStatus, "mob/planner_scp/plan/status", self._on_status, RELIABLE)
         node.create_subscription(Odometry, "gnc/ekf", self._on_ekf, RELIABLE)
 
@@ -93,8 +97,11 @@ class _Telemetry:
             self.last_status = {kv.key: kv.value for kv in msg.values}
 
     def _on_ekf(self, msg: Any) -> None:
+        v, w = msg.twist.twist.linear, msg.twist.twist.angular
         with self.lock:
             self.lost = msg.pose.covariance[0] >= LOST_VARIANCE
+            self.speed = (v.x * v.x + v.y * v.y + v.z * v.z) ** 0.5
+            self.rate = (w.x * w.x + w.y * w.y + w.z * w.z) ** 0.5
 
 
 class MissionRunner:
@@ -171,6 +178,15 @@ class MissionRunner:
         self._set(chor, {"planner": self.mission.fallback_planner, "keepout_boxes": []})
         code, message, _ = self._move(self.mission.home, "recover")
         self._set(chor, {"planner": self.mission.planner})
+        # an aborted motion can leave the robot drifting inside HOME's tolerance (ALREADY_THERE):
+        # the next trajectory must plan from rest, or its first plan starts with the drift
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline:
+            with self.telemetry.lock:
+                at_rest = self.telemetry.speed < REST_SPEED and self.telemetry.rate < REST_RATE
+            if at_rest:
+                break
+            time.sleep(0.05)
         return code, message
 
     # ------------------------------------------------------------------ the session
