@@ -43,6 +43,7 @@ configure_loopback(0, export_domain=False)
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path as PathMsg
+from readme_sections import replace_section
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -170,18 +171,6 @@ def readme_section(out: dict) -> str:
     return "\n".join(lines)
 
 
-def update_readme(path: Path, section: str) -> None:
-    """Replace this benchmark's section of ``path`` (or append it), leaving the other sections alone."""
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    start = text.find(SECTION)
-    if start < 0:
-        text = text.rstrip("\n") + "\n\n" + section
-    else:
-        nxt = text.find("\n## ", start + len(SECTION))
-        text = text[:start] + section + (text[nxt + 1:] if nxt >= 0 else "")
-    path.write_text(text)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--per-category", type=int, default=3)
@@ -194,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.summarize_only:
         if args.readme:
-            update_readme(args.readme, readme_section(json.loads(Path(args.output).read_text())))
+            replace_section(args.readme, SECTION, readme_section(json.loads(Path(args.output).read_text())))
         return 0
 
     settings = PlannerSettings.from_parameters({"num_knots": args.num_knots})
@@ -303,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     Path(args.output).write_text(json.dumps(out, indent=1))
     print(json.dumps(summary, indent=1))
     if args.readme:
-        update_readme(args.readme, readme_section(out))
+        replace_section(args.readme, SECTION, readme_section(out))
     return 0
 
 

@@ -58,6 +58,8 @@ SNAPSHOT_ENV = "BENCH_SOLVER_SNAPSHOT"
 sys.path.insert(0, os.environ.get(SNAPSHOT_ENV) or str(REPO))
 sys.path.insert(1, str(HERE))
 
+from readme_sections import replace_section
+
 from planner_scp.feasibility import check
 from planner_scp.gusto import GustoConfig, plan
 from planner_scp.learning.sampler import CATEGORIES, sample_problem
@@ -421,19 +423,6 @@ def markdown(doc: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def update_readme(path: Path, section: str) -> None:
-    """Replace this benchmark's section of the README (or append it), leaving other sections alone."""
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    start = text.find(SECTION)
-    if start < 0:
-        text = text.rstrip("\n") + "\n\n" + section
-    else:
-        nxt = text.find("\n## ", start + len(SECTION))
-        end = len(text) if nxt < 0 else nxt + 1
-        text = text[:start] + section + ("\n" + text[end:] if nxt >= 0 else "")
-    path.write_text(text)
-
-
 # ----------------------------------------------------------------------------- main
 def tasks(args) -> list[tuple]:
     out = []
@@ -551,10 +540,10 @@ def main(argv=None) -> int:
                 meta["partial"] = i < total
                 write_json(args.out, meta, rows)
                 if i % 20 == 0 or i == total:
-                    update_readme(args.readme, markdown(json.loads(args.out.read_text())))
+                    replace_section(args.readme, SECTION, markdown(json.loads(args.out.read_text())))
     write_json(args.out, meta, rows)
     doc = json.loads(args.out.read_text())
-    update_readme(args.readme, markdown(doc))
+    replace_section(args.readme, SECTION, markdown(doc))
     print(json.dumps(doc["summary"]["bar"], indent=1))
     return 0
 

@@ -40,6 +40,7 @@ from planner_scp.ros_env import configure_loopback, reserve_domain_id
 configure_loopback(0, export_domain=False)
 
 import numpy as np
+from readme_sections import replace_section
 
 #: Plan poses are drawn around here (inside the JEM keep-in box with margin for the robot).
 CENTRE = np.array([10.9, -7.0, 4.9])
@@ -319,19 +320,6 @@ measured figures); each fault is injected and survived in every run of the suite
 """
 
 
-def write_readme(path: Path, section: str) -> None:
-    """Replace (or append) the soak section of ``path``; other sections stay as they are."""
-    text = path.read_text() if path.is_file() else ""
-    if SECTION in text:
-        head, _, rest = text.partition(SECTION)
-        nxt = rest.find("\n## ")
-        tail = rest[nxt + 1:] if nxt >= 0 else ""
-        text = head + section + ("\n" + tail if tail else "")
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--plans", type=int, default=500)
@@ -345,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.render:
         r = json.loads(Path(args.render).read_text())
-        write_readme(Path(args.readme), markdown(r, r["command"]))
+        replace_section(Path(args.readme), SECTION, markdown(r, r["command"]))
         return 0
     r = run_soak(args.plans, args.motions, num_knots=args.num_knots, rtf=args.rtf, seed=args.seed,
                  log=lambda s: print(s, flush=True))
@@ -358,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
                                         "motion_latency_s", "rss_growth_mb_start_to_end", "threads_start_end",
                                         "fds_start_end", "wall_s")}))
     if args.readme:
-        write_readme(Path(args.readme), markdown(r, command))
+        replace_section(Path(args.readme), SECTION, markdown(r, command))
     return 0
 
 
