@@ -168,26 +168,23 @@ class MissionRunner:
         """Stop, clear virtual zones and injected faults, fly HOME with the fallback planner."""
         sim, chor = self.system.simulator, self.system.choreographer
         self._set(sim, {"lost_regions": []})
-        deadline = time.monotonic() + 10.0
-        while time.monotonic() < deadline:  # relocalized: wait for a confident estimate
-            with self.telemetry.lock:
-                lost = self.telemetry.lost
-            if not lost:
-                break
-            time.sleep(0.05)
+        self._wait_for(lambda t: not t.lost, 10.0)  # relocalized: a confident estimate
         self._set(chor, {"planner": self.mission.fallback_planner, "keepout_boxes": []})
         code, message, _ = self._move(self.mission.home, "recover")
         self._set(chor, {"planner": self.mission.planner})
         # an aborted motion can leave the robot drifting inside HOME's tolerance (ALREADY_THERE):
         # the next trajectory must plan from rest, or its first plan starts with the drift
-        deadline = time.monotonic() + 20.0
+        self._wait_for(lambda t: t.speed < REST_SPEED and t.rate < REST_RATE, 20.0)
+        return code, message
+
+    def _wait_for(self, condition: Callable[[_Telemetry], bool], timeout_s: float) -> None:
+        """Poll the telemetry (under its lock) until ``condition`` holds or ``timeout_s`` passes."""
+        deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             with self.telemetry.lock:
-                at_rest = self.telemetry.speed < REST_SPEED and self.telemetry.rate < REST_RATE
-            if at_rest:
-                break
+                if condition(self.telemetry):
+                    return
             time.sleep(0.05)
-        return code, message
 
     # ------------------------------------------------------------------ the session
     def run(self, only: Sequence[str] | None = None) -> MissionSummary:

@@ -32,6 +32,7 @@ import numpy as np
 from planner_scp.dynamics import R, V, W, discretize
 from planner_scp.problem import PlanProblem
 from planner_scp.qp import Scaling
+from planner_scp.quaternion import angle_between
 from planner_scp.trajectory import Trajectory
 
 COLLISION_WEIGHT = 20.0
@@ -91,8 +92,6 @@ def candidates(problem: PlanProblem) -> list[tuple[str, Trajectory]]:
 
 def is_convex(problem: PlanProblem) -> bool:
     """No keep-out box and no attitude change beyond the goal tolerance: GuSTO's QP is the problem."""
-    from planner_scp.quaternion import angle_between
-
     return not problem.obstacles and float(angle_between(problem.start.orientation, problem.goal.orientation)
                                            ) <= problem.goal_attitude_tolerance
 
