@@ -378,11 +378,9 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
                   "|---|---|---|---|---|---|"]
         for key, b in summary["bar"].items():
             flight = b.get("vs_cold_flight", math.nan)
-            lines.append(f"| {key} | {b['qp_reduction']:.1%} | >= "
-                         f"{b['required']:.0%} | {b['cost_change']:+.2%} | {'pass' if b['pass'] else 'FAIL'} | "
-                         f"{flight:.1%} |" if math.isfinite(flight) else
-                         f"| {key} | {b['qp_reduction']:.1%} | >= {b['required']:.0%} | {b['cost_change']:+.2%} | "
-                         f"{'pass' if b['pass'] else 'FAIL'} | - |")
+            flight_text = f"{flight:.1%}" if math.isfinite(flight) else "-"
+            lines.append(f"| {key} | {b['qp_reduction']:.1%} | >= {b['required']:.0%} | {b['cost_change']:+.2%} | "
+                         f"{'pass' if b['pass'] else 'FAIL'} | {flight_text} |")
     lines += ["", "Paper (flight, N = 800, Table I, cold -> warm): " + "; ".join(
         f"{cat} QP {v['qp_iterations'][0]} -> {v['qp_iterations'][1]}, cost {v['cost'][0]} -> {v['cost'][1]}"
         for cat, v in PAPER_TABLE_I.items()) + "."]
