@@ -1,7 +1,7 @@
 """Validation data for the ``auto`` guess's candidate selector (issue 6): every candidate solved.
 
 For seeded problems of a *validation* seed (2000: training used 1, the test sets 1000) of the sampler's
-categories in both environments and the harder ISS sets of ``bench/eval_auto.py``, solves GuSTO
+categories in both environments and its harder ISS sets (``HARD_CATEGORIES``), solves GuSTO
 from each candidate of :func:`planner_scp.auto_guess.candidates` and records the candidates'
 scores and QP iterations. ``planner_scp.auto_guess`` is calibrated on these rows, never on the
 test sets.
@@ -13,26 +13,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from eval_auto import BASE, HARD, hard_problem
 
 from planner_scp.auto_guess import score
 from planner_scp.geometric import geometric_guess
 from planner_scp.guesses import cold_guess
 from planner_scp.gusto import plan
 from planner_scp.learning.ood import default_detector
-from planner_scp.learning.sampler import sample_problem
+from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT, sample_problem
 from planner_scp.learning.warm_start import learned_candidate
 
 
 def rows_for(env: str, category: str, index: int, seed: int, num_knots: int) -> dict:
-    problem = (hard_problem(category, index, seed, num_knots) if category in HARD
-               else sample_problem(env, category, seed, index, num_knots).problem)
+    problem = sample_problem(env, category, seed, index, num_knots).problem
     detector = default_detector()
     row = {"env": env, "category": category, "index": index, "candidates": {},
            "ood": bool(detector is not None and detector.is_ood(problem))}
@@ -54,7 +48,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2000)
     ap.add_argument("-o", "--output", default="bench/results/auto_selector_data.json")
     a = ap.parse_args()
-    tasks = [(e, c) for e in ("iss", "granite") for c in BASE] + [("iss", c) for c in HARD]
+    tasks = [(e, c) for e in ("iss", "granite") for c in CATEGORIES] + [(HARD_ENVIRONMENT, c) for c in HARD_CATEGORIES]
     rows, t0 = [], time.time()
     for i in range(a.per_category):
         for env, cat in tasks:

@@ -3,7 +3,7 @@
 Held-out sets at N = 40 (seed 1000; training used seeds 1-3, and the multi-obstacle training category
 ``Obs_Multi`` draws from its own random stream; seed 2000 served to choose between candidate models):
 the sampler's ``Trans+RotOnly`` (no obstacle: the set model sees an empty set), ``Obs_Seen`` and
-``Obs_OOD`` in both environments, and the harder ISS sets of bench/eval_auto.py (``Obs_Line``: one box on the straight
+``Obs_OOD`` in both environments, and the sampler's harder ISS sets (``Obs_Line``: one box on the straight
 line; ``Obs_2``/``Obs_3``: two and three boxes). Every instance is solved three times from the same
 problem -- cold, MLP warm start, set-model warm start -- through ``gusto.plan`` with the default
 ``GustoConfig``. One process, sequential (one core); writes bench/results/set_model_eval.json
@@ -18,15 +18,10 @@ import argparse
 import hashlib
 import json
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from eval_auto import hard_problem  # bench/eval_auto.py: the Obs_Line/Obs_2/Obs_3 generators
 
 from planner_scp.gusto import GustoConfig, plan
 from planner_scp.learning.sampler import sample_problem
@@ -40,13 +35,10 @@ from planner_scp.learning.warm_start import (
 SETS = (("iss", "Trans+RotOnly"), ("granite", "Trans+RotOnly"), ("iss", "Obs_Seen"), ("granite", "Obs_Seen"),
         ("iss", "Obs_OOD"), ("granite", "Obs_OOD"), ("iss", "Obs_Line"), ("iss", "Obs_2"), ("iss", "Obs_3"))
 METHODS = ("cold", "nn", "nn_set")
-HARD = ("Obs_Line", "Obs_2", "Obs_3")
 
 
 def problem_of(env: str, category: str, index: int, seed: int, num_knots: int):
-    """The ``index``-th held-out problem of a set (sampler categories or eval_auto's hard ones)."""
-    if category in HARD:
-        return hard_problem(category, index, seed, num_knots)
+    """The ``index``-th held-out problem of a set (the sampler's categories, the harder ones included)."""
     return sample_problem(env, category, seed, index, num_knots).problem
 
 

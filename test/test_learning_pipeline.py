@@ -106,20 +106,19 @@ def test_training_reduces_validation_loss_and_model_round_trips(tmp_path, tiny_d
 
 
 def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
-    from planner_scp.learning.evaluate import EvalConfig, evaluate
+    from planner_scp.learning.evaluate import EvalConfig, evaluate, load_rows
     from planner_scp.learning.train import TrainConfig, train
 
     train(tiny_dataset, tmp_path / "m", TrainConfig(epochs=3, patience=3, threads=1))
-    config = EvalConfig(environments=("iss",), categories=("TransOnly", "Obs_OOD"), per_category=2, num_knots=8,
-                        model=str(tmp_path / "m"), shard_size=2, bootstrap=200)
+    config = EvalConfig(environments=("iss",), categories=("TransOnly", "Obs_OOD", "Obs_2"), per_category=2,
+                        num_knots=8, model=str(tmp_path / "m"), shard_size=2, bootstrap=200)
     report = evaluate(tmp_path / "ev", config, jobs=1, progress=False)
     results = json.loads((tmp_path / "ev" / "results.json").read_text())
     group = results["groups"]["iss/TransOnly"]
-    assert set(group["methods"]) == {"cold", "cold_flight", "warm", "warm_primal", "prior", "oracle", "fit"}
+    assert set(group["methods"]) == {"cold", "cold_flight", "warm", "warm_primal", "prior", "oracle", "fit", "auto",
+                                     "nn_set"}
     assert "reduction_of_mean_ci95" in group["vs_cold"]["warm"]["qp_iterations"]
     # the flight baseline (zero duals) is a separate comparison, paired on the same instances
-    from planner_scp.learning.evaluate import load_rows
-
     flight = group["vs_cold_flight"]["warm"]["qp_iterations"]
     rows = [r for r in load_rows(tmp_path / "ev") if r["category"] == "TransOnly"]
     cf = np.array([r["cold_flight"]["qp_iterations"] for r in rows], float)
@@ -127,9 +126,28 @@ def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
     assert flight["reduction_of_mean"] == pytest.approx(1 - w.mean() / cf.mean())
     assert "iss/TransOnly" in results["bar"] and "vs_cold_flight" in results["bar"]["iss/TransOnly"]
     assert "| iss/Obs_OOD | warm |" in report.markdown
-    assert (tmp_path / "ev" / "instances.csv").read_text().count("\n") == 5
+    # issue 6: auto's pick is recorded per instance and counted; its never-worse share is paired per instance
+    hard = [r for r in load_rows(tmp_path / "ev") if r["category"] == "Obs_2"]
+    assert len(hard) == 2 and all(r["auto"]["guess"].startswith("auto:") for r in hard)
+    assert sum(results["groups"]["iss/Obs_2"]["methods"]["auto"]["picks"].values()) == 2
+    c = np.array([r["cold"]["qp_iterations"] for r in hard if r["cold"]["status"] == "solved"], float)
+    a = np.array([r["auto"]["qp_iterations"] for r in hard if r["cold"]["status"] == "solved"], float)
+    verdict = results["auto_bar"]["iss/Obs_2"]
+    assert verdict["share_worse_5pct"] == pytest.approx(np.mean(a > 1.05 * c))
+    assert verdict["never_worse_pass"] == (verdict["share_worse_5pct"] <= 0.05)
+    assert results["auto_bar"]["iss/Obs_OOD"]["cut_required"] == pytest.approx(0.30)
+    assert "| iss/Obs_2 |" in report.markdown and "never hurt (issue 6)" in report.markdown
+    assert (tmp_path / "ev" / "instances.csv").read_text().count("\n") == 7
     again = evaluate(tmp_path / "ev", config, jobs=1, progress=False)  # resumes: nothing left to solve
     assert again.summary["groups"]["iss/TransOnly"]["instances"] == 2
+
+
+def test_evaluate_refuses_a_harder_set_outside_the_iss(tmp_path):
+    from planner_scp.learning.evaluate import EvalConfig, evaluate
+
+    with pytest.raises(ValueError, match="iss environment only"):
+        evaluate(tmp_path / "ev", EvalConfig(environments=("granite",), categories=("Obs_2",), per_category=1),
+                 jobs=1, progress=False)
 
 
 def test_cli_registers_subcommands():

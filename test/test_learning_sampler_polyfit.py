@@ -65,6 +65,30 @@ def test_sampler_is_reproducible_and_ood_differs():
     assert outside >= 0.9 * 60  # (a few far boxes are clipped back inside the keep-in zone)
 
 
+def test_harder_sets_put_boxes_on_the_line_and_exist_on_the_iss_only():
+    from planner_scp.learning.sampler import HARD_CATEGORIES
+    from planner_scp.problem import ProblemError, load_environment
+
+    s = load_environment("iss").sampling
+    smin, smax = np.asarray(s["obstacle_size_min"]), np.asarray(s["obstacle_size_max"])
+    for cat, n_boxes in zip(HARD_CATEGORIES, (1, 2, 3, 1), strict=True):
+        for i in range(8):
+            p = sample_problem("iss", cat, 5, i, num_knots=10).problem
+            again = sample_problem("iss", cat, 5, i, num_knots=10).problem
+            assert np.array_equal(p.start.position, again.start.position)
+            assert len(p.obstacles) == n_boxes and np.linalg.norm(p.goal.position - p.start.position) >= 1.0
+            assert all(np.all(b.size >= smin - 1e-9) and np.all(b.size <= smax + 1e-9) for b in p.obstacles)
+            # the first box is centred on the straight line (within its 5 cm offset, 4.5 sigma per axis)
+            a, b, c = p.start.position, p.goal.position, p.obstacles[0].center
+            t = float(np.dot(c - a, b - a) / np.dot(b - a, b - a))
+            assert 0.2 < t < 0.8 and np.linalg.norm(a + t * (b - a) - c) < 0.4
+            if cat == "Long":
+                assert p.start.position[1] <= -8.4 and p.goal.position[1] >= -3.6
+    with pytest.raises(ProblemError) as err:
+        sample_problem("granite", "Obs_2", 5, 0)
+    assert err.value.field == "category"
+
+
 def test_attitudes_uniform_over_so3():
     qs = np.array([sample_problem("iss", "Trans+RotOnly", 5, i, num_knots=10).problem.goal.orientation
                    for i in range(400)])

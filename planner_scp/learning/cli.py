@@ -74,14 +74,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from planner_scp.learning.evaluate import EvalConfig, evaluate
-    from planner_scp.learning.sampler import CATEGORIES
-
-    config = EvalConfig(environments=tuple(args.env or ("iss", "granite")), categories=tuple(args.category or CATEGORIES),
+    config = EvalConfig(environments=tuple(args.env or ("iss", "granite")),
+                        categories=tuple(args.category or EvalConfig.categories),
                         per_category=args.per_category,
                         seed=args.seed, num_knots=args.num_knots, model=args.model, solver=dict(args.set or []),
                         oracle=not args.no_oracle, fit_oracle=not args.no_diagnostics,
                         prior_baseline=not args.no_diagnostics, ablations=not args.no_ablations,
-                        shard_size=args.shard_size)
+                        auto=not args.no_auto, set_model=not args.no_set_model, shard_size=args.shard_size)
     report = evaluate(args.output, config, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet,
                       report_only=args.report_only)
     print(report.markdown)
@@ -90,7 +89,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``dataset``, ``train`` and ``evaluate`` to the ``planner-scp`` parser."""
-    from planner_scp.learning.sampler import CATEGORIES
+    from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES
 
     p = subparsers.add_parser("dataset", help="sample and solve training problems into npz shards (resumable)",
                               description="Sample problems, solve them cold with GuSTO and write atomic npz shards "
@@ -138,8 +137,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                           "write results.json, per-instance rows and table.md. Resumable.")
     e.add_argument("-o", "--output", required=True, help="output directory (e.g. bench/learning/n40)")
     e.add_argument("--env", action="append", default=None, help="environment (repeatable; default iss and granite)")
-    e.add_argument("--category", action="append", default=None, choices=CATEGORIES,
-                   help="category (repeatable; default all four)")
+    e.add_argument("--category", action="append", default=None, choices=CATEGORIES + HARD_CATEGORIES,
+                   help="category (repeatable; default the four of the paper and, on the ISS, issue 6's harder "
+                        "sets Obs_Line, Obs_2, Obs_3, Long)")
     e.add_argument("--per-category", type=int, default=100, help="problems per category and environment")
     e.add_argument("--seed", type=int, default=1000, help="test-set seed (training used 1)")
     e.add_argument("--num-knots", type=int, default=40)
@@ -149,6 +149,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="skip the cold_flight (zero duals) and warm_primal (no dual estimate of the guess) rows")
     e.add_argument("--no-diagnostics", action="store_true",
                    help="skip the 'fit' (cubic fit of the solution) and 'prior' (analytic guess) rows")
+    e.add_argument("--no-auto", action="store_true", help="skip the auto row (issue 6's candidate selection)")
+    e.add_argument("--no-set-model", action="store_true", help="skip the nn_set row (the obstacle-set model)")
     e.add_argument("--shard-size", type=int, default=5, help="problems per resumable row file (default 5)")
     e.add_argument("--report-only", action="store_true", help="solve nothing; rebuild the tables from the rows on disk")
     e.add_argument("--jobs", type=int, default=-1)

@@ -57,7 +57,7 @@ from planner_scp.learning.parallel import map_unordered
 FORMAT = "planner_scp.dataset/1"
 MANIFEST = "manifest.json"
 SLUGS = {"TransOnly": "trans", "Trans+RotOnly": "transrot", "Obs_Seen": "obsseen", "Obs_OOD": "obsood",
-         "Obs_Multi": "obsmulti"}
+         "Obs_Multi": "obsmulti", "Obs_Line": "obsline", "Obs_2": "obs2", "Obs_3": "obs3", "Long": "long"}
 CATEGORY_OF_SLUG = {v: k for k, v in SLUGS.items()}
 #: the paper's training set: about 11,000 ISS and 2,000 granite problems (split across categories ours)
 PAPER_PLAN = (("iss", "TransOnly", 2000), ("iss", "Trans+RotOnly", 4000), ("iss", "Obs_Seen", 5000),

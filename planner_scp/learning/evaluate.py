@@ -17,9 +17,16 @@ training set does not use) the same worker solves, in turn:
   fit -> oracle the cost of the cubic representation;
 * ``prior``  (optional) the analytic rest-to-rest guess the network's output is a residual on
   (:func:`planner_scp.learning.targets.prior_coefficients`), replayed the same way: what the
-  network adds beyond it is the gap prior -> warm.
+  network adds beyond it is the gap prior -> warm;
+* ``auto``   (optional, issue 6) the ``auto`` guess (:mod:`planner_scp.auto_guess`: the best-scoring
+  of the network's guess, the geometric path and the straight line), with the same model as
+  ``warm``; the row records which candidate it chose;
+* ``nn_set`` (optional, issue 6) the shipped obstacle-set model's guess
+  (:mod:`planner_scp.learning.set_model`), every obstacle an input.
 
-Every method is compared with ``cold`` (same solver settings); ``warm`` is also compared with
+The test set is the sampler's four categories in each environment plus, on the ISS, issue 6's
+harder sets (``sampler.HARD_CATEGORIES``: an obstacle on the straight line, two and three
+obstacles, long JEM traverses). Every method is compared with ``cold`` (same solver settings); ``warm`` is also compared with
 ``cold_flight`` (the paper's baseline). ``solver`` overrides apply to all methods (the two
 ablations then switch their flags off on top).
 
@@ -49,9 +56,10 @@ import numpy as np
 from planner_scp.atomic import atomic_open
 from planner_scp.learning.dataset import SLUGS
 from planner_scp.learning.parallel import map_unordered
+from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT
 from planner_scp.result import json_safe
 
-METHODS = ("cold", "cold_flight", "warm", "warm_primal", "prior", "fit", "oracle")
+METHODS = ("cold", "cold_flight", "warm", "warm_primal", "prior", "fit", "oracle", "auto", "nn_set")
 #: solver flags of the ablation methods, on top of the evaluation's solver settings
 ABLATIONS = {"cold_flight": {"dual_warm_start": False, "dual_restart": False}, "warm_primal": {"dual_warm_start": False}}
 METRICS = ("cost", "scp_iterations", "qp_iterations", "solve_time_s")
@@ -66,6 +74,13 @@ PAPER_TABLE_I = {
 BAR = {"Trans+RotOnly": 0.60, "Obs_Seen": 0.50}
 BAR_COST = 0.01
 BAR_TRANS_ONLY_WORSE = 0.05
+#: issue 6's bar for ``auto``: never worse than cold by more than 5 % QP iterations on more than 5 % of the
+#: instances of any set; Obs_OOD mean cut by >= 30 %; in distribution within 5 points of ``warm``'s cut
+AUTO_WORSE_MARGIN = 0.05
+AUTO_WORSE_SHARE = 0.05
+AUTO_OOD_CUT = 0.30
+AUTO_IN_DISTRIBUTION_SLACK = 0.05
+IN_DISTRIBUTION = ("TransOnly", "Trans+RotOnly", "Obs_Seen")
 
 
 @dataclass(frozen=True)
@@ -73,7 +88,7 @@ class EvalConfig:
     """Which test set, at which N, with which model and solver settings."""
 
     environments: tuple[str, ...] = ("iss", "granite")
-    categories: tuple[str, ...] = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
+    categories: tuple[str, ...] = CATEGORIES + HARD_CATEGORIES  # the harder sets exist on the ISS only
     per_category: int = 100
     seed: int = 1000  # the training set uses seed 1
     num_knots: int = 40
@@ -83,6 +98,8 @@ class EvalConfig:
     fit_oracle: bool = True
     prior_baseline: bool = True
     ablations: bool = True  # cold_flight and warm_primal
+    auto: bool = True  # the auto guess (issue 6)
+    set_model: bool = True  # the shipped obstacle-set model, nn_set (issue 6)
     shard_size: int = 5
     bootstrap: int = 2000
 
@@ -115,7 +132,7 @@ def _run(problem, config, guess) -> dict[str, Any]:
     return {"status": res.status.value, "cost": float(res.cost) if math.isfinite(res.cost) else None,
             "scp_iterations": res.scp_iterations, "qp_iterations": res.qp_iterations,
             "first_qp_iterations": res.history[0].qp_iterations if res.history else 0,
-            "solve_time_s": res.solve_time_s, "qp_time_s": res.qp_time_s}, res
+            "solve_time_s": res.solve_time_s, "qp_time_s": res.qp_time_s, "guess": res.initial_guess}, res
 
 
 def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
@@ -125,7 +142,7 @@ def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
     from planner_scp.learning.features import encode
     from planner_scp.learning.sampler import sample_problem
     from planner_scp.learning.targets import prior_coefficients, to_normalised
-    from planner_scp.learning.warm_start import load_cached, predict, trajectory_from_coefficients
+    from planner_scp.learning.warm_start import load_cached, predict, provider, trajectory_from_coefficients
 
     solver = GustoConfig().with_overrides(config.solver, field_prefix="solver")
     model = load_cached(config.model)
@@ -160,6 +177,10 @@ def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
                                    problem.horizon_s, robot.mass, robot.inertia)
             guess = trajectory_from_coefficients(problem, polyfit.fit(xn, un), sign)
             row["fit"], _ = _run(problem, solver, guess)
+        if config.auto:
+            row["auto"], _ = _run(problem, solver, provider("auto", config.model))
+        if config.set_model:
+            row["nn_set"], _ = _run(problem, solver, "nn_set")
         rows.append(row)
     return rows
 
@@ -231,6 +252,8 @@ def compare(rows: list[dict], method: str, reps: int, seed: int = 0, baseline: s
         blo, bhi = _bootstrap_ratio(c, w, reps, rng)
         worse = int(np.sum(w > c))
         wl, wh = _wilson(worse, len(c))
+        worse_margin = int(np.sum(w > (1.0 + AUTO_WORSE_MARGIN) * c))
+        ml, mh = _wilson(worse_margin, len(c))
         out[metric] = {
             "reduction_of_mean": float(1.0 - w.mean() / max(c.mean(), 1e-300)), "reduction_of_mean_ci95": [blo, bhi],
             "per_instance_reduction": {"mean": mean, "mean_ci95": [lo, hi], "median": float(np.median(per)),
@@ -238,6 +261,7 @@ def compare(rows: list[dict], method: str, reps: int, seed: int = 0, baseline: s
                                        "p75": float(np.percentile(per, 75)), "p90": float(np.percentile(per, 90)),
                                        "min": float(per.min()), "max": float(per.max())},
             "share_worse": worse / len(c), "share_worse_ci95": [wl, wh],
+            "share_worse_5pct": worse_margin / len(c), "share_worse_5pct_ci95": [ml, mh],
         }
     both = _solved(sub, baseline) & _solved(sub, method)
     if both.any():
@@ -270,6 +294,9 @@ def describe(rows: list[dict], reps: int) -> dict[str, Any]:
         total = _values(have, method, "qp_iterations")
         m["first_scp_iteration_qp_share"] = float(np.sum(first) / max(np.sum(total), 1.0))
         m["mean_first_qp_iterations"] = float(np.mean(first))
+        if method == "auto":  # which candidate auto started from
+            picks = [str(r[method].get("guess", "?")).removeprefix("auto:") for r in have]
+            m["picks"] = {k: picks.count(k) for k in sorted(set(picks))}
         out["methods"][method] = m
     out["vs_cold"] = {method: compare(rows, method, reps) for method in METHODS[1:] if any(r.get(method) for r in rows)}
     if any(r.get("cold_flight") for r in rows):
@@ -292,7 +319,7 @@ def summarise(rows: list[dict], config: EvalConfig) -> dict[str, Any]:
                 groups[f"{env}/{cat}"] = describe(sel, config.bootstrap)
         if len(envs) > 1:
             groups[f"all/{cat}"] = describe([r for r in rows if r["category"] == cat], config.bootstrap)
-    return {"groups": groups, "bar": bar_verdicts(groups)}
+    return {"groups": groups, "bar": bar_verdicts(groups), "auto_bar": auto_bar_verdicts(groups)}
 
 
 def bar_verdicts(groups: dict[str, Any]) -> dict[str, Any]:
@@ -317,6 +344,35 @@ def bar_verdicts(groups: dict[str, Any]) -> dict[str, Any]:
         elif cat == "TransOnly":
             out[key] = {"qp_reduction": red, "required": -BAR_TRANS_ONLY_WORSE, "cost_change": cost,
                         "vs_cold_flight": flight, "pass": bool(red >= -BAR_TRANS_ONLY_WORSE)}
+    return out
+
+
+def auto_bar_verdicts(groups: dict[str, Any]) -> dict[str, Any]:
+    """Issue 6's bar for ``auto`` against ``cold`` (same solver), on every group that ran it.
+
+    Every group: at most ``AUTO_WORSE_SHARE`` of the instances more than ``AUTO_WORSE_MARGIN`` worse
+    than cold. ``Obs_OOD``: the mean cut by at least ``AUTO_OOD_CUT``. In distribution: auto's cut
+    at least ``warm``'s (issue 3's learned guess, same run) minus ``AUTO_IN_DISTRIBUTION_SLACK``.
+    """
+    out: dict[str, Any] = {}
+    for key, g in groups.items():
+        cat = key.split("/", 1)[1]
+        auto = g.get("vs_cold", {}).get("auto", {}).get("qp_iterations")
+        if not auto:
+            continue
+        red = auto["reduction_of_mean"]
+        v: dict[str, Any] = {"qp_reduction": red, "share_worse_5pct": auto["share_worse_5pct"],
+                             "share_worse_5pct_ci95": auto["share_worse_5pct_ci95"],
+                             "never_worse_pass": bool(auto["share_worse_5pct"] <= AUTO_WORSE_SHARE)}
+        if cat == "Obs_OOD":
+            v["cut_required"] = AUTO_OOD_CUT
+            v["cut_pass"] = bool(red >= AUTO_OOD_CUT)
+        elif cat in IN_DISTRIBUTION:
+            warm = g["vs_cold"].get("warm", {}).get("qp_iterations", {}).get("reduction_of_mean", math.nan)
+            v["cut_required"] = warm - AUTO_IN_DISTRIBUTION_SLACK
+            v["cut_pass"] = bool(red >= warm - AUTO_IN_DISTRIBUTION_SLACK)
+        v["pass"] = bool(v["never_worse_pass"] and v.get("cut_pass", True))
+        out[key] = v
     return out
 
 
@@ -381,6 +437,7 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
             flight_text = f"{flight:.1%}" if math.isfinite(flight) else "-"
             lines.append(f"| {key} | {b['qp_reduction']:.1%} | >= {b['required']:.0%} | {b['cost_change']:+.2%} | "
                          f"{'pass' if b['pass'] else 'FAIL'} | {flight_text} |")
+    lines += _auto_section(summary)
     lines += ["", "Paper (flight, N = 800, Table I, cold -> warm): " + "; ".join(
         f"{cat} QP {v['qp_iterations'][0]} -> {v['qp_iterations'][1]}, cost {v['cost'][0]} -> {v['cost'][1]}"
         for cat, v in PAPER_TABLE_I.items()) + "."]
@@ -389,6 +446,43 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
         lines.append(f"Warm-start construction (features + MLP + replay, one thread, inside the evaluation workers): "
                      f"mean {np.mean([t['mean'] for t in times]):.2f} ms, max {max(t['max'] for t in times):.2f} ms.")
     return "\n".join(lines) + "\n"
+
+
+def _pct(v: float | None) -> str:
+    return f"{v:.1%}" if v is not None and math.isfinite(v) else "-"
+
+
+def _cut(g: dict[str, Any], method: str) -> str:
+    q = g["vs_cold"].get(method, {}).get("qp_iterations")
+    if not q:
+        return "-"
+    lo, hi = q["reduction_of_mean_ci95"]
+    return f"{_pct(q['reduction_of_mean'])} [{_pct(lo)}, {_pct(hi)}]"
+
+
+def _auto_section(summary: dict[str, Any]) -> list[str]:
+    """Issue 6's table: auto (and nn_set) against cold, next to the network and the paper's Obs_OOD row."""
+    verdicts = summary.get("auto_bar") or {}
+    if not verdicts:
+        return []
+    paper = PAPER_TABLE_I["Obs_OOD"]["qp_iterations"]
+    lines = ["", ("**Warm starts that never hurt (issue 6)**: QP-iteration reduction of the mean vs cold [paired-bootstrap "
+             "95 % CI] for `auto`, the network (`warm`) and the obstacle-set model (`nn_set`); share of instances where "
+             "auto needs more than 5 % more QP iterations than cold [Wilson 95 % CI]; required: at most 5 % of any "
+             f"set, Obs_OOD cut >= {AUTO_OOD_CUT:.0%} (the paper's flight: {1 - paper[1] / paper[0]:+.0%}, "
+             f"{paper[0]} -> {paper[1]}), in distribution within 5 points of `warm`."), "",
+             "| group | auto | warm (nn) | nn_set | auto > 5 % worse | cut required | auto cost change | auto picks | verdict |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for key, v in verdicts.items():
+        g = summary["groups"][key]
+        lo, hi = v["share_worse_5pct_ci95"]
+        cost = g["vs_cold"]["auto"].get("cost_change", {}).get("change_of_mean", math.nan)
+        picks = ", ".join(f"{k} {n}" for k, n in g["methods"]["auto"].get("picks", {}).items())
+        need = f">= {v['cut_required']:.1%}" if "cut_required" in v else "-"
+        lines.append(f"| {key} | {_cut(g, 'auto')} | {_cut(g, 'warm')} | {_cut(g, 'nn_set')} | "
+                     f"{_pct(v['share_worse_5pct'])} [{_pct(lo)}, {_pct(hi)}] | {need} | "
+                     f"{cost:+.2%} | {picks} | {'pass' if v['pass'] else 'FAIL'} |")
+    return lines
 
 
 # ----------------------------------------------------------------------------- driver
@@ -468,7 +562,11 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
     # index-major order: a run stopped early (or --report-only on a partial run) stays balanced across groups
     tasks = [EvalTask(env, cat, s, min(s + config.shard_size, config.per_category))
              for s in range(0, config.per_category, config.shard_size)
-             for cat in config.categories for env in config.environments]
+             for cat in config.categories for env in config.environments
+             if cat not in HARD_CATEGORIES or env == HARD_ENVIRONMENT]
+    if not tasks:
+        raise ValueError(f"nothing to evaluate: the harder sets {', '.join(HARD_CATEGORIES)} exist in the "
+                         f"{HARD_ENVIRONMENT} environment only")
     todo = [] if report_only else [t for t in tasks if not (directory / "rows" / t.filename).exists()]
     bar = None
     if progress:

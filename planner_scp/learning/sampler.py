@@ -17,6 +17,15 @@ uniform over SO(3) (planar environments: uniform yaw), velocities zero. Categori
                      ``ALL_CATEGORIES`` adds this one (appended, so the random streams of the
                      others are unchanged).
 
+Harder evaluation-only sets of issue 6, ISS only (``HARD_CATEGORIES``; :func:`hard_problem`), with
+start and goal at least 1 m apart and attitudes uniform over SO(3):
+
+* ``Obs_Line``  one training-size box centred at 25-75 % of the straight line (offset N(0, 5 cm));
+* ``Obs_2``, ``Obs_3``  two or three boxes: the first as in ``Obs_Line``, the others at 15-85 % of the
+                        line offset by N(0, 35 cm); all sizes uniform in the training range;
+* ``Long``      a traverse of the JEM's length (start at y in [-9.2, -8.4], goal at y in [-3.6, -2.8])
+                with one box on the line as in ``Obs_Line``.
+
 Samples whose start or goal collides with the obstacle (closer than radius + clearance) are
 redrawn. The same ``(environment, category, seed, index)`` always gives the same problem.
 """
@@ -35,6 +44,10 @@ TRAIN_CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen")
 #: categories beyond the paper's (training data for the obstacle-set model)
 EXTRA_CATEGORIES = ("Obs_Multi",)
 ALL_CATEGORIES = CATEGORIES + EXTRA_CATEGORIES
+#: issue 6's harder held-out sets (evaluation only, ISS only; their own random streams)
+HARD_CATEGORIES = ("Obs_Line", "Obs_2", "Obs_3", "Long")
+HARD_ENVIRONMENT = "iss"
+_HARD_OBSTACLES = {"Obs_Line": 1, "Obs_2": 2, "Obs_3": 3, "Long": 1}
 
 
 @dataclass(frozen=True)
@@ -97,8 +110,11 @@ def sample_problem(env: Environment | str, category: str, seed: int, index: int,
     """The ``index``-th problem of ``category`` for ``seed`` (reproducible, independent of order)."""
     if isinstance(env, str):
         env = load_environment(env)
+    if category in HARD_CATEGORIES:
+        return Sample(hard_problem(env, category, seed, index, num_knots), category, index, seed)
     if category not in ALL_CATEGORIES:
-        raise ProblemError("category", f"unknown category '{category}' (known: {', '.join(ALL_CATEGORIES)})")
+        known = ", ".join(ALL_CATEGORIES + HARD_CATEGORIES)
+        raise ProblemError("category", f"unknown category '{category}' (known: {known})")
     rng = np.random.default_rng([seed, ALL_CATEGORIES.index(category), index, sum(map(ord, env.name))])
     ws = env.sampling["workspace"]
     lo, hi = np.asarray(ws["min"], float), np.asarray(ws["max"], float)
@@ -122,6 +138,48 @@ def sample_problem(env: Environment | str, category: str, seed: int, index: int,
             continue  # start or goal collides, or leaves the keep-in zone: redraw
         return Sample(problem, category, index, seed)
     raise RuntimeError(f"could not sample a valid {category} problem in {env.name} after {max_tries} tries")
+
+
+def hard_problem(env: Environment | str, category: str, seed: int, index: int, num_knots: int = 50,
+                 max_tries: int = 2000) -> PlanProblem:
+    """The ``index``-th problem of a harder set (``HARD_CATEGORIES``; see the module docstring)."""
+    if isinstance(env, str):
+        env = load_environment(env)
+    if category not in HARD_CATEGORIES:
+        raise ProblemError("category", f"'{category}' is not a harder set (known: {', '.join(HARD_CATEGORIES)})")
+    if env.name != HARD_ENVIRONMENT:
+        raise ProblemError("category", f"'{category}' is defined for the {HARD_ENVIRONMENT} environment only, "
+                                       f"not {env.name}")
+    rng = np.random.default_rng([seed, HARD_CATEGORIES.index(category), index, 77])
+    ws = env.sampling["workspace"]
+    lo, hi = np.asarray(ws["min"], float), np.asarray(ws["max"], float)
+    smin, smax = np.asarray(env.sampling["obstacle_size_min"]), np.asarray(env.sampling["obstacle_size_max"])
+    for _ in range(max_tries):
+        a, b = rng.uniform(lo, hi), rng.uniform(lo, hi)
+        if category == "Long":
+            a[1], b[1] = rng.uniform(-9.2, -8.4), rng.uniform(-3.6, -2.8)
+        if np.linalg.norm(b - a) < 1.0:
+            continue
+        boxes = []
+        for j in range(_HARD_OBSTACLES[category]):
+            s = rng.uniform(0.25, 0.75) if j == 0 else rng.uniform(0.15, 0.85)
+            c = a + s * (b - a) + rng.normal(scale=0.05 if j == 0 else 0.35, size=3)
+            size = rng.uniform(smin, smax)
+            boxes.append(Box(c - size / 2, c + size / 2))
+        q0, q1 = _unit_quaternion(rng), _unit_quaternion(rng)
+        try:
+            return PlanProblem.create(env, State(a, q0), State(b, q1), boxes, num_knots=num_knots,
+                                      name=f"{env.name}-{category}-{seed}-{index}")
+        except ProblemError:
+            continue
+    raise RuntimeError(f"could not sample a valid {category} problem in {env.name} after {max_tries} tries")
+
+
+def _unit_quaternion(rng: np.random.Generator) -> np.ndarray:
+    """A normalised Gaussian 4-vector, scalar part >= 0 (uniform over SO(3) too; the harder sets' stream)."""
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    return q if q[3] >= 0 else -q
 
 
 def sample_set(env: Environment | str, categories: tuple[str, ...], per_category: int, seed: int,
