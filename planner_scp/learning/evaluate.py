@@ -317,7 +317,7 @@ def summarise(rows: list[dict], config: EvalConfig) -> dict[str, Any]:
             sel = [r for r in rows if r["environment"] == env and r["category"] == cat]
             if sel:
                 groups[f"{env}/{cat}"] = describe(sel, config.bootstrap)
-        if len(envs) > 1:
+        if sum(f"{env}/{cat}" in groups for env in envs) > 1:  # pooled only where several environments have it
             groups[f"all/{cat}"] = describe([r for r in rows if r["category"] == cat], config.bootstrap)
     return {"groups": groups, "bar": bar_verdicts(groups), "auto_bar": auto_bar_verdicts(groups)}
 
@@ -469,8 +469,8 @@ def _auto_section(summary: dict[str, Any]) -> list[str]:
     lines = ["", ("**Warm starts that never hurt (issue 6)**: QP-iteration reduction of the mean vs cold [paired-bootstrap "
              "95 % CI] for `auto`, the network (`warm`) and the obstacle-set model (`nn_set`); share of instances where "
              "auto needs more than 5 % more QP iterations than cold [Wilson 95 % CI]; required: at most 5 % of any "
-             f"set, Obs_OOD cut >= {AUTO_OOD_CUT:.0%} (the paper's flight: {1 - paper[1] / paper[0]:+.0%}, "
-             f"{paper[0]} -> {paper[1]}), in distribution within 5 points of `warm`."), "",
+             f"set, Obs_OOD cut >= {AUTO_OOD_CUT:.0%} (the paper's flight warm start was {paper[1] / paper[0] - 1:.0%} "
+             f"worse than cold there: {paper[0]} -> {paper[1]}), in distribution within 5 points of `warm`."), "",
              "| group | auto | warm (nn) | nn_set | auto > 5 % worse | cut required | auto cost change | auto picks | verdict |",
              "|---|---|---|---|---|---|---|---|---|"]
     for key, v in verdicts.items():
@@ -516,7 +516,7 @@ def _solver_dirty() -> bool | None:
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
     cols = ["environment", "category", "index", "horizon_s", "guess_time_s"]
-    fields_ = ["status", "cost", "scp_iterations", "qp_iterations", "first_qp_iterations", "solve_time_s"]
+    fields_ = ["status", "cost", "scp_iterations", "qp_iterations", "first_qp_iterations", "solve_time_s", "guess"]
     header = cols + [f"{m}_{f}" for m in METHODS for f in fields_]
     with atomic_open(path, "w", newline="") as fh:
         w = csv.writer(fh)
