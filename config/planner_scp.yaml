@@ -22,7 +22,7 @@ planner_scp:
     horizon_s: 20.0
     horizon_margin: 1.5
     # warm start
-    initial_guess: cold           # cold | nn (paper's MLP) | nn_set (obstacle-set model) | auto
+    initial_guess: auto           # auto (best-scoring of nn, geometric path, cold) | cold (as flown) | nn (paper's MLP) | nn_set
     model_path: ""                # empty: the model shipped in the package for that kind (either architecture)
     # how close the trajectory must end to the goal
     goal_tolerance_pos: 0.01      # m

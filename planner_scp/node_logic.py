@@ -161,7 +161,7 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
               _one_of(HORIZON_RULES)),
     ParamSpec("horizon_s", 20.0, "double", "horizon when horizon_rule is 'fixed', s", _float_in(0.0, 3600.0, lo_open=True)),
     ParamSpec("horizon_margin", 1.5, "double", "margin of the 'auto' horizon rule", _float_in(1.0, 10.0)),
-    ParamSpec("initial_guess", "cold", "string", "initial guess: cold | nn | nn_set | auto", _one_of(INITIAL_GUESSES)),
+    ParamSpec("initial_guess", "auto", "string", "initial guess: auto | cold | nn | nn_set", _one_of(INITIAL_GUESSES)),
     ParamSpec("model_path", "", "string", "warm-start model weights (either architecture); empty = the shipped model of the guess kind", _check_model_path),
     ParamSpec("goal_tolerance_pos", 0.01, "double", "distance the trajectory may end from the goal, m",
               _float_in(0.0, 1.0, lo_open=True)),

@@ -152,7 +152,7 @@ def test_node_parameter_selects_and_validates_the_guess():
         assert used == "nn" and note == ""
     defaults = yaml.safe_load((ROOT / "config" / "planner_scp.yaml").read_text())
     params = next(iter(defaults.values()))["ros__parameters"]
-    assert params["initial_guess"] == "cold"  # the default stays
+    assert params["initial_guess"] == "auto"  # the default a user should run (bench/README.md, issue 6)
 
 
 def _mission(**changes) -> dict:
