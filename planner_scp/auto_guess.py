@@ -14,13 +14,20 @@ Each is scored on what makes GuSTO's first iterations expensive, all in the QP's
 its kind is reported as ``auto:<kind>`` in the plan result (and from there in the node's status
 and the bags).
 
-Except on a *convex* problem (no keep-out box and no attitude change beyond the goal tolerance):
-translation is linear, and the cold guess's attitude (constant, at rest) is exactly the optimal
-one, so the first subproblem linearised at the cold guess *is* the problem. Every guess then
-converges in the same two SCP iterations and differs only in where ADMM starts; measured over
-200 such problems the cold start is as good as any other (N = 40: cold 629 QP iterations, network
-651, cubic fit of the solution 646; ``bench/learning/n40-duals``) and any other pick is worse
-than cold on a third to a half of the instances. ``auto`` takes the cold guess there.
+Except where the straight line already does (:func:`cold_suffices`): on a *convex* problem (no
+keep-out box and no attitude change beyond the goal tolerance) translation is linear and the cold
+guess's attitude (constant, at rest) is exactly the optimal one, so the first subproblem
+linearised at the cold guess *is* the problem. Every guess then converges in the same two SCP
+iterations and differs only in where ADMM starts; measured over 200 such problems the cold start
+is as good as any other (N = 40: cold 629 QP iterations, network 651, cubic fit of the solution
+646; ``bench/learning/n40-duals``) and any other pick is worse than cold on a third to a half of
+the instances. The same holds nearly when the boxes leave the straight line clear (by the safe
+distance) and the attitude turns by less than ``NEAR_CONVEX_ROTATION``: the keep-out rows are
+inactive at the cold guess and the attitude's linearisation error is small. On the validation
+seed (``bench/results/auto_selector_data.json``) taking cold there too cut the share of instances
+more than 5 % worse than cold on granite's obstacle and rotation sets from 8 % to 0-4 %, for at
+most 3 points of mean gain; 0.3 rad fixed two of the three sets, 0.5 rad all three, 0.8-1.5 rad
+nothing more. ``auto`` takes the cold guess in both cases.
 """
 
 from __future__ import annotations
@@ -37,6 +44,8 @@ from planner_scp.trajectory import Trajectory
 
 COLLISION_WEIGHT = 20.0
 COST_WEIGHT = 0.1
+#: largest start-to-goal attitude change (rad) for which a collision-free straight line is taken as is
+NEAR_CONVEX_ROTATION = 0.5
 
 
 @dataclass(frozen=True)
@@ -92,16 +101,33 @@ def candidates(problem: PlanProblem) -> list[tuple[str, Trajectory]]:
 
 def is_convex(problem: PlanProblem) -> bool:
     """No keep-out box and no attitude change beyond the goal tolerance: GuSTO's QP is the problem."""
-    return not problem.obstacles and float(angle_between(problem.start.orientation, problem.goal.orientation)
-                                           ) <= problem.goal_attitude_tolerance
+    return not problem.obstacles and _rotation(problem) <= problem.goal_attitude_tolerance
+
+
+def cold_suffices(problem: PlanProblem, cold: Trajectory | None = None) -> bool:
+    """Convex, or nearly: the straight line clears every box and the attitude turns < NEAR_CONVEX_ROTATION."""
+    if is_convex(problem):
+        return True
+    if _rotation(problem) >= NEAR_CONVEX_ROTATION:
+        return False
+    if cold is None:
+        from planner_scp.guesses import cold_guess
+
+        cold = cold_guess(problem)
+    return score(problem, cold, "cold").collision == 0.0
+
+
+def _rotation(problem: PlanProblem) -> float:
+    return float(angle_between(problem.start.orientation, problem.goal.orientation))
 
 
 def auto_guess(problem: PlanProblem) -> tuple[Trajectory, str]:
-    """The best-scoring candidate and ``auto:<kind>`` (the cold guess on a convex problem)."""
-    if is_convex(problem):
-        from planner_scp.guesses import cold_guess
+    """The best-scoring candidate and ``auto:<kind>`` (the cold guess where :func:`cold_suffices`)."""
+    from planner_scp.guesses import cold_guess
 
-        return cold_guess(problem), "auto:cold"
+    cold = cold_guess(problem)
+    if cold_suffices(problem, cold):
+        return cold, "auto:cold"
     scored = [(score(problem, traj, kind), traj) for kind, traj in candidates(problem)]
     best, traj = min(scored, key=lambda item: item[0].total)
     return traj, f"auto:{best.kind}"

@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 from conftest import make_problem
 
-from planner_scp.auto_guess import candidates, score
+from planner_scp.auto_guess import candidates, is_convex, score
 from planner_scp.dynamics import discretize
 from planner_scp.geometric import geometric_guess, segment_is_free, waypoints
 from planner_scp.guesses import cold_guess
 from planner_scp.gusto import plan
+from planner_scp.quaternion import from_axis_angle
 
 
 def test_straight_line_when_free_and_dynamically_consistent(iss_rotation):
@@ -58,11 +59,26 @@ def test_auto_scores_and_reports_the_winner(iss_obstacle):
 
 
 def test_auto_takes_the_cold_guess_on_a_convex_problem(iss_translation, iss_rotation, iss_obstacle):
-    from planner_scp.auto_guess import is_convex
-
     # no box and no attitude change: the QP linearised at the straight line is the problem itself
     assert is_convex(iss_translation) and not is_convex(iss_rotation) and not is_convex(iss_obstacle)
     res = plan(iss_translation, initial_guess="auto")
     assert res.solved and res.initial_guess == "auto:cold"
     assert np.allclose(res.initial_trajectory.x, cold_guess(iss_translation).x)
     assert plan(iss_rotation, initial_guess="auto").initial_guess != "auto:cold"
+
+
+def test_auto_takes_the_cold_guess_when_the_straight_line_clears_the_boxes_and_barely_turns(iss):
+    from planner_scp.auto_guess import NEAR_CONVEX_ROTATION, cold_suffices
+
+    start, goal = [10.9, -8.0, 4.85], [10.9, -6.0, 4.85]
+    aside = [([11.3, -7.2, 4.6], [11.6, -6.8, 5.1])]  # 0.4 m off the line: clear by more than the safe distance
+    across = [([10.7, -7.2, 4.6], [11.1, -6.8, 5.1])]
+    small = from_axis_angle([0, 0, 1], 0.8 * NEAR_CONVEX_ROTATION)
+    large = from_axis_angle([0, 0, 1], 1.2 * NEAR_CONVEX_ROTATION)
+    clear = make_problem(iss, start, goal, q1=small, obstacles=aside, num_knots=30)
+    assert not is_convex(clear) and cold_suffices(clear)
+    res = plan(clear, initial_guess="auto")
+    assert res.solved and res.initial_guess == "auto:cold"
+    assert not cold_suffices(make_problem(iss, start, goal, q1=small, obstacles=across, num_knots=30))
+    assert not cold_suffices(make_problem(iss, start, goal, q1=large, obstacles=aside, num_knots=30))
+    assert not cold_suffices(make_problem(iss, start, goal, q1=large, num_knots=30))
