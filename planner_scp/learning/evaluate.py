@@ -26,9 +26,9 @@ training set does not use) the same worker solves, in turn:
 
 The test set is the sampler's four categories in each environment plus, on the ISS, issue 6's
 harder sets (``sampler.HARD_CATEGORIES``: an obstacle on the straight line, two and three
-obstacles, long JEM traverses). Every method is compared with ``cold`` (same solver settings); ``warm`` is also compared with
-``cold_flight`` (the paper's baseline). ``solver`` overrides apply to all methods (the two
-ablations then switch their flags off on top).
+obstacles, long JEM traverses). Every method is compared with ``cold`` (same solver settings);
+``warm`` is also compared with ``cold_flight`` (the paper's baseline). ``solver`` overrides apply
+to all methods (the two ablations then switch their flags off on top).
 
 Results are paired per instance. Per environment and category (and both environments pooled) the
 summary gives mean and median optimal cost, SCP iterations, QP (OSQP ADMM) iterations and run
