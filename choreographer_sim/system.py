@@ -89,8 +89,14 @@ class MotionClient(Node):
             self._cond.notify_all()
 
     def connected(self) -> bool:
-        """Whether the choreographer subscribes to the goal topic."""
-        return self._pub.get_subscription_count() > 0
+        """Whether our goal publisher has matched every subscriber the graph shows on its topic.
+
+        The choreographer and the recorder both subscribe; DDS matches each side on its own, so the
+        recorder can see our publisher (and report the topic recorded) before our publisher sees the
+        recorder, and a goal published in between reaches the choreographer but not the bag.
+        """
+        matched = self._pub.get_subscription_count()
+        return matched > 0 and matched >= len(self.get_subscriptions_info_by_topic(self._pub.topic_name))
 
     def send_move(self, states: Sequence[tuple[Sequence[float], Sequence[float]]], frame_id: str = "world") -> GoalId:
         """Publish a MOVE through ``states`` [(position, quaternion xyzw), ...]; returns its goal id."""
