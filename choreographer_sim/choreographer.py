@@ -282,6 +282,11 @@ class ChoreographerNode(Node):
         with self._lock:
             self._pose = (p, q, time.monotonic())
 
+    def pose_received_at(self) -> float | None:
+        """``time.monotonic()`` when the latest loc/pose arrived (None before the first)."""
+        with self._lock:
+            return None if self._pose is None else self._pose[2]
+
     def current_pose(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The latest loc/pose (position, orientation), or None when older than ``pose_timeout``."""
         with self._lock:

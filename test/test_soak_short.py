@@ -42,8 +42,14 @@ def test_short_soak_no_growth_no_leaks_all_answered():
 def test_back_to_back_motions_see_the_newest_pose():
     """At 50x real time the pose stream outruns a busy executor: the choreographer must judge each new goal
     against the newest loc/pose (keep-last 1), not one queued from before the last flight, which turned the
-    next MOVE into a false ALREADY_THERE (3 of 30 back-to-back moves before the fix)."""
+    next MOVE into a false ALREADY_THERE (3 of 30 back-to-back moves before the fix). The lag is read from
+    the first pose the choreographer takes in after each result: with keep-last 1 that is the newest one;
+    read at the result itself it could be the pose of a few ms (wall) before, a few cm at 50x (6.5 cm once
+    on a fresh clone)."""
+    import time
+
     import numpy as np
+    from ros_helpers import wait_for
 
     from choreographer_sim.codes import MotionResponse
     from choreographer_sim.system import SimSystem
@@ -58,5 +64,8 @@ def test_back_to_back_motions_see_the_newest_pose():
         for j in range(1, 13):
             code, message, _ = system.move([soak.MOTION_B if j % 2 else soak.MOTION_A], timeout_s=60)
             assert code == MotionResponse.SUCCESS, (j, message)
+            done = time.monotonic()
+            wait_for(lambda done=done: (system.choreographer.pose_received_at() or 0.0) > done, 5.0,
+                     "a pose after the result")
             lags.append(float(np.linalg.norm(system.choreographer.current_pose()[0] - system.simulator.truth()[0:3])))
     assert max(lags) < 0.05, lags  # the already-there tolerance (tolerance_pos)
