@@ -28,9 +28,9 @@ def _parse_override(text: str) -> tuple[str, object]:
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
     key, value = text.split("=", 1)
-    import yaml
+    from planner_scp.yaml_load import safe_load
 
-    return key.strip(), yaml.safe_load(value)
+    return key.strip(), safe_load(value)
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:

@@ -441,9 +441,9 @@ def read_mapping(path: str | Path, field_name: str) -> Mapping[str, Any]:
         if Path(path).suffix.lower() == ".json":
             data = json.loads(text)
         else:
-            import yaml
+            from planner_scp.yaml_load import safe_load
 
-            data = yaml.safe_load(text)
+            data = safe_load(text)
     except Exception as exc:  # noqa: BLE001 - malformed YAML/JSON: report the parser's message
         raise ProblemError(field_name, f"{path} is not valid {'JSON' if str(path).endswith('.json') else 'YAML'}: "
                            f"{str(exc).splitlines()[0]}") from None

@@ -16,7 +16,7 @@ def _cli(*args, cwd=None):
 def test_solve_writes_solution_file(tmp_path):
     out = tmp_path / "sol.json"
     proc = _cli("solve", "config/problems/iss_obstacle.yaml", "-o", str(out), "--num-knots", "30",
-                "--set", "max_iterations=15")
+                "--set", "max_iterations=15", "--set", "osqp_eps_abs=1e-4")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("solved:")
     sol = json.loads(out.read_text())
@@ -43,5 +43,7 @@ def test_invalid_input_is_one_line_without_traceback(tmp_path):
     assert len(lines) == 1 and "start.orientation" in lines[0] and "Traceback" not in proc.stderr
     proc = _cli("solve", "config/problems/iss_translation.yaml", "--set", "warp_drive=1")
     assert proc.returncode == 2 and "--set.warp_drive" in proc.stderr
+    proc = _cli("solve", "config/problems/iss_translation.yaml", "--set", "max_iterations=1e-3")
+    assert proc.returncode == 2 and "--set.max_iterations" in proc.stderr and "integer" in proc.stderr
     proc = _cli("solve", str(tmp_path / "nope.yaml"))
     assert proc.returncode == 2 and "cannot read" in proc.stderr

@@ -102,6 +102,20 @@ def test_malformed_files(tmp_path):
         assert err.value.field == field
 
 
+def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
+    """YAML 1.2 reads 1e-2 as a float; PyYAML's YAML 1.1 resolver alone would make it a string."""
+    path = tmp_path / "p.yaml"
+    path.write_text("environment: iss\nstart: {position: [10.9, -8.0, 4.8], orientation: [0, 0, 0, 1]}\n"
+                    "goal: {position: [11.2, -6.6, 5.0], orientation: [0, 0, 0, 1]}\n"
+                    "goal_tolerance: {position: 2e-2, attitude: 5E-2}\nsolver: {osqp_eps_abs: 1e-3}\n")
+    pb = load_problem(path)
+    assert pb.goal_position_tolerance == 0.02 and pb.goal_attitude_tolerance == 0.05
+    assert pb.solver_overrides["osqp_eps_abs"] == 0.001
+    path.write_text(path.read_text().replace("2e-2", "2e-2x"))  # still a string: a clear error, not a number
+    with pytest.raises(ProblemError, match="goal_tolerance.position"):
+        load_problem(path)
+
+
 def test_round_trip_through_dict(tmp_path):
     pb = problem_from_dict(GOOD)
     again = problem_from_dict(pb.to_dict())
