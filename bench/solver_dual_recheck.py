@@ -1,13 +1,19 @@
 """Re-solve the issue-2 N = 100 benchmark set with the current solver; compare with the stored run.
 
 ``bench/results/solver_head_n100.json`` holds GuSTO (zero-dual first QP, as flown) and CasADi+IPOPT
-on 400 seeded problems. This script re-solves the GuSTO side with the current defaults (the dual
-warm start of ``qp.ConvexSubproblem.estimate_duals``) and with both dual flags off (the stored
-configuration, re-measured in the same run so that times compare), and reports solved share,
+on 400 seeded problems. This script re-solves the GuSTO side with the dual warm start of
+``qp.ConvexSubproblem.estimate_duals`` (``duals``, the default; ``equality`` adds the experimental
+equality-constrained start) and with both dual flags off (the stored configuration, re-measured in the same run so that times compare), and reports solved share,
 independent-check pass, QP iterations, OSQP time share and the cost against the stored IPOPT
 solutions on the pairs the stored run found in the same homotopy (trajectories are not stored).
 
     nice -n 10 .venv/bin/python bench/solver_dual_recheck.py -o bench/results/solver_dual_recheck.json
+
+The first QP's equality-constrained start (``GustoConfig.equality_start``, off by default) against
+the default:
+
+    nice -n 10 .venv/bin/python bench/solver_dual_recheck.py --variants duals,equality \
+        -o bench/results/solver_equality_start.json
 """
 
 from __future__ import annotations
@@ -25,7 +31,8 @@ from planner_scp.gusto import GustoConfig, plan
 from planner_scp.learning.sampler import sample_problem
 
 HERE = Path(__file__).resolve().parent
-VARIANTS = {"duals": GustoConfig(), "flight": GustoConfig(dual_warm_start=False, dual_restart=False)}
+VARIANTS = {"duals": GustoConfig(equality_start=False), "flight": GustoConfig(dual_warm_start=False, dual_restart=False),
+            "equality": GustoConfig(equality_start=True)}
 
 
 def main() -> None:
@@ -33,7 +40,9 @@ def main() -> None:
     ap.add_argument("--stored", type=Path, default=HERE / "results" / "solver_head_n100.json")
     ap.add_argument("-o", "--output", type=Path, default=HERE / "results" / "solver_dual_recheck.json")
     ap.add_argument("--limit", type=int, default=0, help="first N rows only (0: all)")
+    ap.add_argument("--variants", default="duals,flight", help=f"comma-separated, of {', '.join(VARIANTS)}")
     a = ap.parse_args()
+    variants = {name: VARIANTS[name] for name in a.variants.split(",")}
     stored = json.loads(a.stored.read_text())
     meta = stored["meta"]
     seed = meta.get("seed", 2)
@@ -43,7 +52,7 @@ def main() -> None:
     for i, row in enumerate(rows):
         problem = sample_problem(row["env"], row["category"], seed, row["index"], row["N"]).problem
         rec = {"id": row["id"], "env": row["env"], "category": row["category"], "ipopt": row["ipopt"]}
-        for name, cfg in VARIANTS.items():
+        for name, cfg in variants.items():
             res = plan(problem, cfg)
             ok = res.solved and check(problem, res.trajectory).feasible
             rec[name] = {"solved": bool(ok), "cost": res.cost, "qp_iterations": res.qp_iterations,
@@ -54,7 +63,7 @@ def main() -> None:
         if (i + 1) % 50 == 0:
             print(f"{i + 1}/{len(rows)} {time.time() - t0:.0f} s", flush=True)
     summary = {}
-    for name in VARIANTS:
+    for name in variants:
         solved = np.array([r[name]["solved"] for r in out])
         feasible = np.array([r["ipopt"].get("feasible", False) or r[name]["solved"] for r in out])
         # trajectories are not stored, so the pairs are those the stored run found in one homotopy

@@ -32,7 +32,10 @@ zero and ``rho`` is the dynamics model error, the quantity the flight code measu
 the next linearisation when the candidate is accepted.
 
 The first QP is warm-started with the guess and, by default (``dual_warm_start``), with the
-multipliers that make the guess closest to stationary (:meth:`ConvexSubproblem.estimate_duals`);
+multipliers that make the guess closest to stationary (:meth:`ConvexSubproblem.estimate_duals`),
+or, with ``equality_start`` (off by default, experimental), from the guess's equality-constrained
+Newton point (:meth:`ConvexSubproblem.equality_start`: the least-effort trajectory that obeys the
+guess's linearised dynamics, with its KKT multipliers);
 after an accepted step (``dual_restart``) the new QP restarts from the last solution with its
 multipliers re-estimated for the new linearisation, not the previous QP's (after a rejection only
 bounds and costs change and OSQP keeps its iterate). The flight code started the first QP from
@@ -88,6 +91,7 @@ class GustoConfig:
     osqp_adaptive_rho: bool = True
     dual_warm_start: bool = True  # first QP: multipliers estimated from the guess (qp.estimate_duals), else zero
     dual_restart: bool = True  # after an accepted step: multipliers re-estimated for the new linearisation
+    equality_start: bool = False  # first QP: ADMM from the guess's equality-constrained Newton point (qp.equality_start)
     scale_variables: bool = True  # solve the QP in scaled, start-relative coordinates
     time_limit_s: float = 0.0  # wall-clock budget for the whole plan (0: none)
     check_feasibility: bool = True
@@ -202,7 +206,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     delta, omega = cfg.trust_region_init, cfg.penalty_init
     lin = _linearize(problem, x_ref, u_ref)
     qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables)
-    qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start)
+    qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=cfg.equality_start)
     qp_time = qp.osqp_time_s
     qp.osqp_time_s = 0.0
     xs = qp.scaling.x_scale

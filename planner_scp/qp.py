@@ -28,6 +28,7 @@ built once per plan; each SCP iteration rewrites values in place (``update(Ax=, 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -52,6 +53,13 @@ DUAL_ACTIVE_TOL = 1e-4
 #: Tikhonov term of the dual least squares: A_act has dependent rows (a bound and a dynamics row
 #: fixing the same x_0 component), and the minimum-norm split between them is what OSQP needs
 DUAL_REGULARISATION = 1e-8
+#: proximal weight of the equality-constrained start (:meth:`ConvexSubproblem.equality_start`): keeps
+#: the variables the cost leaves free (states, slacks) at the guess where the constraints do too
+EQUALITY_START_PROXIMAL = 1e-6
+#: dual regularisation of its KKT system (the equality rows include dependent pairs, as above)
+EQUALITY_START_REGULARISATION = 1e-9
+#: a multiplier of the equality-constrained start beyond this means a (near-)singular KKT system
+EQUALITY_START_MAX_DUAL = 1e6
 
 #: unit directions of the fixed part of the norm polytope (the cube); with the tangent row at the
 #: reference this is exact at convergence, and measured faster than adding the cube diagonals
@@ -460,20 +468,106 @@ class ConvexSubproblem:
         self.solver.update(q=self.q, l=self.l, u=self.u)
         self.osqp_time_s += time.perf_counter() - t0
 
-    def warm_start_from(self, x: np.ndarray, u: np.ndarray, estimate_duals: bool = True) -> None:
-        """Warm start the first QP of a plan from a physical trajectory.
+    def warm_start_from(self, x: np.ndarray, u: np.ndarray, estimate_duals: bool = True,
+                        equality_start: bool = False) -> bool:
+        """Warm start the first QP of a plan from a physical trajectory; True if the equality start was used.
 
         The primal part is the trajectory (slacks zero). The dual part is :meth:`estimate_duals` of
         it, or zero. Without duals ADMM spends ~1000 iterations rediscovering the multipliers even
-        from the exact solution (``bench/learning/dual_probe.json``).
+        from the exact solution (``bench/learning/dual_probe.json``). With ``equality_start`` (and
+        ``estimate_duals``) ADMM starts from :meth:`equality_start` of the trajectory instead, where
+        that system is regular and the Newton point is no farther from the QP's feasible set than the
+        trajectory (:meth:`primal_residual`); a near-solution guess keeps its own point.
         """
         z = np.zeros(self.nz)
         z[: self.nX] = self.scaling.scale_x(x).ravel()
         z[self.off_u: self.off_tr] = (u / self.scaling.u_scale).ravel()
-        y = self.estimate_duals(z) if estimate_duals else np.zeros(self.n_rows)
+        start = self.equality_start(z) if (equality_start and estimate_duals) else None
+        if start is not None and self.primal_residual(start[0]) > self.primal_residual(z):
+            start = None  # a guess already nearer the QP's feasible set (a near-solution) keeps its point
+        if start is not None:
+            z, y = start
+        else:
+            y = self.estimate_duals(z) if estimate_duals else np.zeros(self.n_rows)
         t0 = time.perf_counter()
         self.solver.warm_start(x=z, y=y)
         self.osqp_time_s += time.perf_counter() - t0
+        return start is not None
+
+    def primal_residual(self, z: np.ndarray) -> float:
+        """OSQP's primal residual at ``z``: the largest distance of a row ``A z`` outside ``[l, u]``."""
+        az = self._matrix() @ z
+        return float(np.max(np.maximum(az - self.u, 0.0) + np.maximum(self.l - az, 0.0)))
+
+    def equality_start(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Primal-dual start for ADMM: the QP's equality-constrained Newton point nearest the guess ``z``.
+
+        Minimises the QP's cost plus ``EQUALITY_START_PROXIMAL/2 |z' - z|^2`` subject to its
+        equality rows (dynamics, initial state, terminal rest, planar fixes), slacks at zero, the
+        rows active at ``z`` (as in :meth:`estimate_duals`) held at their bounds, and the terminal
+        pose held where the guess ends (the goal) unless its tolerance rows are among those: one
+        sparse KKT solve, repeated (at most 3 times) without the held rows whose multiplier has the
+        wrong sign. The result obeys the linearised dynamics exactly and spends the least control
+        effort doing so, which is what the first QP's solution does where the rows held are the ones
+        binding there; at the QP's solution it returns that solution and its multipliers. The KKT
+        multipliers are the start's duals, a held terminal position's written onto the goal-ball rows
+        (nonnegative least squares), which carry it in the QP. ADMM's first QP then starts near its
+        solution instead of at a guess that violates the linearised dynamics (measured:
+        ``bench/README.md``, "Equality-constrained start"). None if the guess is not finite or the
+        system is (near-)singular; the caller then falls back to :meth:`estimate_duals`.
+        """
+        if not np.all(np.isfinite(z)):
+            return None
+        from scipy.optimize import nnls
+
+        a = sp.csr_matrix(self._matrix())
+        lo, hi = self.l, self.u
+        az = a @ z
+        equality = (hi - lo) <= 1e-12 * (1.0 + np.abs(lo))
+        tol = DUAL_ACTIVE_TOL * (1.0 + np.abs(az))
+        at_upper = ~equality & (az >= hi - tol)
+        at_lower = ~equality & (az <= lo + tol)
+        at_upper[self.slack_rows] = False
+        at_lower[self.slack_rows] = False
+        held = np.zeros_like(equality)
+        held[self.slack_rows] = True
+        goal_rows = self.row_blocks["bounds"].start + NX * self.N + np.arange(3)
+        ball = self.row_blocks["goal_ball"]
+        att = np.arange(self.row_blocks["att"].start, self.row_blocks["att"].stop)
+        hold_goal = not (at_upper[ball].any() or at_lower[goal_rows].any() or at_upper[goal_rows].any())
+        held[att] = ~(at_upper[att] | at_lower[att])
+        if hold_goal:
+            held[goal_rows] = True
+        target = np.where(equality | at_lower, lo, np.where(at_upper, hi, az))
+        target[self.slack_rows] = 0.0
+        y = np.zeros(self.n_rows)
+        for _ in range(3):
+            idx = np.flatnonzero(equality | held | at_upper | at_lower)
+            a_eq = a[idx]
+            kkt = sp.bmat([[self.P + EQUALITY_START_PROXIMAL * sp.identity(self.nz), a_eq.T],
+                           [a_eq, -EQUALITY_START_REGULARISATION * sp.identity(idx.size)]], format="csc")
+            rhs = np.concatenate([EQUALITY_START_PROXIMAL * z - self.q, target[idx]])
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore", spla.MatrixRankWarning)
+                sol = spla.spsolve(kkt, rhs)
+            if not np.all(np.isfinite(sol)) or np.max(np.abs(sol[self.nz:])) > EQUALITY_START_MAX_DUAL:
+                return None
+            y[:] = 0.0
+            y[idx] = sol[self.nz:]
+            wrong = (at_upper & (y < 0)) | (at_lower & (y > 0))  # the row would rather leave its bound
+            if not wrong.any():
+                break
+            at_upper &= ~wrong
+            at_lower &= ~wrong
+            target = np.where(equality | at_lower, lo, np.where(at_upper, hi, az))
+            target[self.slack_rows] = 0.0
+        y[(at_upper & (y < 0)) | (at_lower & (y > 0))] = 0.0
+        z_eq = sol[: self.nz]
+        if hold_goal:
+            # the terminal position's multiplier belongs to the goal-ball rows (upper bounds: y >= 0)
+            y[ball], _ = nnls(BALL_DIRECTIONS.T, y[goal_rows])
+            y[goal_rows] = 0.0
+        return z_eq, y
 
     def estimate_duals(self, z: np.ndarray, passes: int = 3) -> np.ndarray:
         """Multipliers that make a primal point ``z`` (scaled) as close to KKT-stationary as possible.

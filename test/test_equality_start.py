@@ -1,0 +1,95 @@
+"""Equality-constrained start of the first QP (qp.ConvexSubproblem.equality_start, GustoConfig.equality_start)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner_scp.dynamics import NX
+from planner_scp.guesses import cold_guess
+from planner_scp.gusto import GustoConfig, _linearize, plan
+from planner_scp.problem import load_problem
+from planner_scp.qp import BALL_DIRECTIONS, ConvexSubproblem
+from planner_scp.result import PlanStatus
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def granite_rotation():
+    """Planar: the equality rows include the plane's fixed coordinates next to the attitude rows."""
+    return load_problem(ROOT / "config" / "problems" / "granite_rotation.yaml")
+
+
+def _first_subproblem(problem, guess):
+    cfg = GustoConfig()
+    lin = _linearize(problem, guess.x, guess.u)
+    qp = ConvexSubproblem(problem, lin, cfg.trust_region_init, cfg.penalty_init, cfg.osqp_settings())
+    z = np.zeros(qp.nz)
+    z[: qp.nX] = qp.scaling.scale_x(guess.x).ravel()
+    z[qp.off_u: qp.off_tr] = (guess.u / qp.scaling.u_scale).ravel()
+    return qp, z
+
+
+@pytest.mark.parametrize("name", ["iss_translation", "iss_rotation", "iss_obstacle", "granite_rotation"])
+def test_start_obeys_the_equality_rows_and_ends_at_the_goal(name, request):
+    problem = request.getfixturevalue(name)
+    qp, z = _first_subproblem(problem, cold_guess(problem))
+    z_eq, y = qp.equality_start(z)
+    a = qp._matrix()
+    az = a @ z_eq
+    fixed = (qp.u - qp.l) <= 1e-12 * (1.0 + np.abs(qp.l))
+    assert np.max(np.abs(az[fixed] - qp.l[fixed])) < 1e-6  # dynamics, initial state, terminal rest, planar
+    assert np.max(np.abs(az[fixed] - qp.l[fixed])) < 1e-3 * np.max(np.abs(a @ z - qp.l)[fixed])  # the guess does not
+    r_n = slice(NX * qp.N, NX * qp.N + 3)
+    assert np.allclose(z_eq[r_n], z[r_n], atol=1e-7)  # the terminal position stays at the goal
+    assert np.all(z_eq[qp.off_tr:] == pytest.approx(0.0, abs=1e-7))  # no slack
+    # stationarity of the controls: the effort is the least the dynamics allow (cost gradient in the rows' span)
+    grad = qp.P @ z_eq + qp.q + a.T @ y
+    u = slice(qp.off_u, qp.off_tr)
+    assert np.linalg.norm(grad[u]) < 1e-5 * max(np.linalg.norm((qp.P @ z_eq)[u]), 1e-12) + 1e-9
+    # the terminal multiplier sits on the goal-ball rows, with OSQP's sign for upper bounds
+    ball = y[qp.row_blocks["goal_ball"]]
+    assert np.all(ball >= 0.0) and np.linalg.norm(BALL_DIRECTIONS.T @ ball) > 0.0
+
+
+@pytest.mark.parametrize("name", ["iss_rotation", "iss_obstacle"])
+def test_at_the_qp_solution_the_start_is_that_solution(name, request):
+    """Held active rows: from the QP's own solution the Newton point does not move (the plain EQP would)."""
+    problem = request.getfixturevalue(name)
+    guess = cold_guess(problem)
+    qp, _ = _first_subproblem(problem, guess)
+    tight = GustoConfig(osqp_eps_abs=1e-9, osqp_eps_rel=1e-9, osqp_max_iter=200000)
+    exact = ConvexSubproblem(problem, _linearize(problem, guess.x, guess.u), tight.trust_region_init,
+                             tight.penalty_init, tight.osqp_settings())
+    exact.warm_start_from(guess.x, guess.u)
+    res = exact.solver.solve(raise_error=False)
+    z_eq, y = qp.equality_start(res.x)
+    assert np.max(np.abs(z_eq - res.x)) < 1e-3 * max(np.max(np.abs(res.x)), 1.0)
+    a = qp._matrix()
+    assert np.linalg.norm(a.T @ (y - res.y)) <= 1e-2 * max(np.linalg.norm(a.T @ res.y), 1.0)
+
+
+def test_non_finite_guess_gets_no_start_and_the_plan_falls_back(iss_rotation):
+    qp, z = _first_subproblem(iss_rotation, cold_guess(iss_rotation))
+    z[5] = np.nan
+    assert qp.equality_start(z) is None
+    assert qp.warm_start_from(np.full((qp.N + 1, NX), np.nan), np.zeros((qp.N, 6)), equality_start=True) is False
+
+
+@pytest.mark.parametrize("name", ["iss_rotation", "granite_rotation"])
+def test_first_qp_from_the_start_needs_fewer_admm_iterations_and_the_plan_the_same_solution(name, request):
+    problem = request.getfixturevalue(name)
+    guess = cold_guess(problem)
+    firsts = []
+    for equality_start in (False, True):
+        qp, _ = _first_subproblem(problem, guess)
+        used = qp.warm_start_from(guess.x, guess.u, equality_start=equality_start)
+        assert used is equality_start
+        firsts.append(qp.solve().iterations)
+    assert firsts[1] < firsts[0]
+    base = plan(problem)
+    eqs = plan(problem, GustoConfig(equality_start=True))
+    assert base.status is PlanStatus.SOLVED and eqs.status is PlanStatus.SOLVED
+    assert eqs.cost == pytest.approx(base.cost, rel=1e-3)
+    assert np.max(np.abs(eqs.trajectory.x[:, :3] - base.trajectory.x[:, :3])) < 5e-3
