@@ -3,9 +3,10 @@
 ``bench/results/solver_head_n100.json`` holds GuSTO (zero-dual first QP, as flown) and CasADi+IPOPT
 on 400 seeded problems. This script re-solves the GuSTO side with the dual warm start of
 ``qp.ConvexSubproblem.estimate_duals`` (``duals``, the default; ``equality`` adds the experimental
-equality-constrained start) and with both dual flags off (the stored configuration, re-measured in the same run so that times compare), and reports solved share,
-independent-check pass, QP iterations, OSQP time share and the cost against the stored IPOPT
-solutions on the pairs the stored run found in the same homotopy (trajectories are not stored).
+equality-constrained start) and with both dual flags off (the stored configuration, re-measured in
+the same run so that times compare), and reports solved share, independent-check pass, QP
+iterations, OSQP time share and the cost against the stored IPOPT solutions on the pairs the stored
+run found in the same homotopy (trajectories are not stored).
 
     nice -n 10 .venv/bin/python bench/solver_dual_recheck.py -o bench/results/solver_dual_recheck.json
 

@@ -78,12 +78,13 @@ def score(problem: PlanProblem, traj: Trajectory, kind: str) -> CandidateScore:
     return CandidateScore(kind, depth / sc.length, residual, excess, cost)
 
 
-def candidates(problem: PlanProblem) -> list[tuple[str, Trajectory]]:
-    """The candidate guesses available for ``problem`` (the learned one only when usable)."""
+def candidates(problem: PlanProblem, cold: Trajectory | None = None) -> list[tuple[str, Trajectory]]:
+    """The candidate guesses available for ``problem`` (the learned one only when usable);
+    ``cold``: the problem's cold guess, when the caller has built it already."""
     from planner_scp.geometric import geometric_guess
     from planner_scp.guesses import cold_guess
 
-    out = [("cold", cold_guess(problem)), ("geometric", geometric_guess(problem))]
+    out = [("cold", cold_guess(problem) if cold is None else cold), ("geometric", geometric_guess(problem))]
     try:
         from planner_scp.learning.warm_start import learned_candidate
     except ImportError:
@@ -128,6 +129,6 @@ def auto_guess(problem: PlanProblem) -> tuple[Trajectory, str]:
     cold = cold_guess(problem)
     if cold_suffices(problem, cold):
         return cold, "auto:cold"
-    scored = [(score(problem, traj, kind), traj) for kind, traj in candidates(problem)]
+    scored = [(score(problem, traj, kind), traj) for kind, traj in candidates(problem, cold)]
     best, traj = min(scored, key=lambda item: item[0].total)
     return traj, f"auto:{best.kind}"

@@ -483,8 +483,10 @@ class ConvexSubproblem:
         z[: self.nX] = self.scaling.scale_x(x).ravel()
         z[self.off_u: self.off_tr] = (u / self.scaling.u_scale).ravel()
         start = self.equality_start(z) if (equality_start and estimate_duals) else None
-        if start is not None and self.primal_residual(start[0]) > self.primal_residual(z):
-            start = None  # a guess already nearer the QP's feasible set (a near-solution) keeps its point
+        if start is not None:
+            a = self._matrix()
+            if self.primal_residual(start[0], a) > self.primal_residual(z, a):
+                start = None  # a guess already nearer the QP's feasible set (a near-solution) keeps its point
         if start is not None:
             z, y = start
         else:
@@ -494,10 +496,19 @@ class ConvexSubproblem:
         self.osqp_time_s += time.perf_counter() - t0
         return start is not None
 
-    def primal_residual(self, z: np.ndarray) -> float:
-        """OSQP's primal residual at ``z``: the largest distance of a row ``A z`` outside ``[l, u]``."""
-        az = self._matrix() @ z
+    def primal_residual(self, z: np.ndarray, a: sp.spmatrix | None = None) -> float:
+        """OSQP's primal residual at ``z``: the largest distance of a row ``A z`` outside ``[l, u]``
+        (``a``: the current constraint matrix, when the caller has it already)."""
+        az = (self._matrix() if a is None else a) @ z
         return float(np.max(np.maximum(az - self.u, 0.0) + np.maximum(self.l - az, 0.0)))
+
+    def _row_activity(self, az: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows that are equalities, and inequality rows at (or past) their upper / lower bound at
+        ``A z = az`` within ``DUAL_ACTIVE_TOL``: the active set both starts of the first QP use."""
+        lo, hi = self.l, self.u
+        equality = (hi - lo) <= 1e-12 * (1.0 + np.abs(lo))
+        tol = DUAL_ACTIVE_TOL * (1.0 + np.abs(az))
+        return equality, ~equality & (az >= hi - tol), ~equality & (az <= lo + tol)
 
     def equality_start(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Primal-dual start for ADMM: the QP's equality-constrained Newton point nearest the guess ``z``.
@@ -523,10 +534,7 @@ class ConvexSubproblem:
         a = sp.csr_matrix(self._matrix())
         lo, hi = self.l, self.u
         az = a @ z
-        equality = (hi - lo) <= 1e-12 * (1.0 + np.abs(lo))
-        tol = DUAL_ACTIVE_TOL * (1.0 + np.abs(az))
-        at_upper = ~equality & (az >= hi - tol)
-        at_lower = ~equality & (az <= lo + tol)
+        equality, at_upper, at_lower = self._row_activity(az)
         at_upper[self.slack_rows] = False
         at_lower[self.slack_rows] = False
         held = np.zeros_like(equality)
@@ -538,10 +546,10 @@ class ConvexSubproblem:
         held[att] = ~(at_upper[att] | at_lower[att])
         if hold_goal:
             held[goal_rows] = True
-        target = np.where(equality | at_lower, lo, np.where(at_upper, hi, az))
-        target[self.slack_rows] = 0.0
         y = np.zeros(self.n_rows)
         for _ in range(3):
+            target = np.where(equality | at_lower, lo, np.where(at_upper, hi, az))  # held rows: where z has them
+            target[self.slack_rows] = 0.0
             idx = np.flatnonzero(equality | held | at_upper | at_lower)
             a_eq = a[idx]
             kkt = sp.bmat([[self.P + EQUALITY_START_PROXIMAL * sp.identity(self.nz), a_eq.T],
@@ -559,8 +567,6 @@ class ConvexSubproblem:
                 break
             at_upper &= ~wrong
             at_lower &= ~wrong
-            target = np.where(equality | at_lower, lo, np.where(at_upper, hi, az))
-            target[self.slack_rows] = 0.0
         y[(at_upper & (y < 0)) | (at_lower & (y > 0))] = 0.0
         z_eq = sol[: self.nz]
         if hold_goal:
@@ -585,11 +591,7 @@ class ConvexSubproblem:
         a = sp.csr_matrix(self._matrix())
         az = a @ z
         grad = self.P @ z + self.q
-        lo, hi = self.l, self.u
-        equality = (hi - lo) <= 1e-12 * (1.0 + np.abs(lo))
-        tol = DUAL_ACTIVE_TOL * (1.0 + np.abs(az))
-        at_upper = ~equality & (az >= hi - tol)
-        at_lower = ~equality & (az <= lo + tol)
+        equality, at_upper, at_lower = self._row_activity(az)
         active = equality | at_upper | at_lower
         y = np.zeros(self.n_rows)
         for _ in range(passes):
