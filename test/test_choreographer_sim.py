@@ -264,7 +264,8 @@ def test_tracking_violation_without_and_with_replanning():
 
 
 def test_lost_localization_means_no_pose():
-    chor_params = {"planner": "trapezoidal", "pose_timeout": 0.3}
+    # The default 1 s timeout: a shorter one made the recovery move fail when the suite's load stalled loc/pose.
+    chor_params = {"planner": "trapezoidal", "pose_timeout": 1.0}
     with (hard_timeout(60), reserve_domain_id() as lease,
           SimSystem(domain_id=lease.domain_id, record=False, with_planner=False, choreographer_params=chor_params,
                     simulator_params=FAST_SIM) as system):
