@@ -9,7 +9,7 @@ diagnostic that no solver could use: ``own_rho`` restarts each plan with the ini
 the value its first QP ended at in a default run, so that the first QP needs no rho adaptation.
 Per set it writes the mean QP iterations, auto's cut and the share of instances where auto needs
 more than 5 % more QP iterations than cold (issue 6's "never worse" test). Each variant patches
-the solver in its own worker process only.
+the unpatched solver methods in the worker process that runs it; the package is not changed.
 
     nice -n 10 .venv/bin/python bench/osqp_settings_probe.py --per-set 30 -o bench/results/osqp_settings_probe.json
 """
