@@ -53,15 +53,14 @@ _BASE_SOLVE = osqp.OSQP.solve
 def _patch(extra: dict, first_rho: list[float], forced_rho: list[float | None]) -> None:
     """Route ``extra`` into every OSQP setup; record each QP's final rho; force the initial rho."""
     gusto.GustoConfig.osqp_settings = lambda self: {**_BASE_SETTINGS(self), **extra}
-    base_init, base_solve = _BASE_INIT, _BASE_SOLVE
 
     def init(self, problem, lin, trust_region, penalty, settings, scale_variables=True):
         if forced_rho[0] is not None:
             settings = {**settings, "rho": forced_rho[0]}
-        base_init(self, problem, lin, trust_region, penalty, settings, scale_variables)
+        _BASE_INIT(self, problem, lin, trust_region, penalty, settings, scale_variables)
 
     def solve(self, *args, **kwargs):
-        res = base_solve(self, *args, **kwargs)
+        res = _BASE_SOLVE(self, *args, **kwargs)
         first_rho.append(float(res.info.rho_estimate))
         return res
 
@@ -82,13 +81,13 @@ def run_variant(name: str, per_set: int, seed: int, num_knots: int) -> dict:
             problem = sample_problem(env, cat, seed, index, num_knots).problem
             guess, _ = auto_guess(problem)
             result = []
-            for initial in (None, guess):
+            for initial in ("cold", guess):
                 forced[0] = None
                 first_rho.clear()
-                res = gusto.plan(problem, cfg) if initial is None else gusto.plan(problem, cfg, initial_guess=initial)
+                res = gusto.plan(problem, cfg, initial_guess=initial)
                 if name == "own_rho" and first_rho:
                     forced[0] = first_rho[0]
-                    res = gusto.plan(problem, cfg) if initial is None else gusto.plan(problem, cfg, initial_guess=initial)
+                    res = gusto.plan(problem, cfg, initial_guess=initial)
                 result.append(res)
             if all(r.status.name == "SOLVED" for r in result):
                 pairs.append((result[0].qp_iterations, result[1].qp_iterations))

@@ -479,9 +479,7 @@ class ConvexSubproblem:
         that system is regular and the Newton point is no farther from the QP's feasible set than the
         trajectory (:meth:`primal_residual`); a near-solution guess keeps its own point.
         """
-        z = np.zeros(self.nz)
-        z[: self.nX] = self.scaling.scale_x(x).ravel()
-        z[self.off_u: self.off_tr] = (u / self.scaling.u_scale).ravel()
+        z = self.variables_from(x, u)
         start = self.equality_start(z) if (equality_start and estimate_duals) else None
         if start is not None:
             a = self._matrix()
@@ -495,6 +493,14 @@ class ConvexSubproblem:
         self.solver.warm_start(x=z, y=y)
         self.osqp_time_s += time.perf_counter() - t0
         return start is not None
+
+    def variables_from(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The QP's (scaled) variable vector of a physical trajectory, slacks zero: the inverse of
+        what :meth:`solve` unpacks."""
+        z = np.zeros(self.nz)
+        z[: self.nX] = self.scaling.scale_x(x).ravel()
+        z[self.off_u: self.off_tr] = (u / self.scaling.u_scale).ravel()
+        return z
 
     def primal_residual(self, z: np.ndarray, a: sp.spmatrix | None = None) -> float:
         """OSQP's primal residual at ``z``: the largest distance of a row ``A z`` outside ``[l, u]``

@@ -25,9 +25,7 @@ def _first_subproblem(problem, guess):
     cfg = GustoConfig()
     lin = _linearize(problem, guess.x, guess.u)
     qp = ConvexSubproblem(problem, lin, cfg.trust_region_init, cfg.penalty_init, cfg.osqp_settings())
-    z = np.zeros(qp.nz)
-    z[: qp.nX] = qp.scaling.scale_x(guess.x).ravel()
-    z[qp.off_u: qp.off_tr] = (guess.u / qp.scaling.u_scale).ravel()
+    z = qp.variables_from(guess.x, guess.u)
     return qp, z
 
 

@@ -31,9 +31,7 @@ def probe(env: str, category: str, index: int, num_knots: int) -> dict:
     guess = nn_guess(problem)
     qp = ConvexSubproblem(problem, _linearize(problem, guess.x, guess.u), cfg.trust_region_init, cfg.penalty_init,
                           cfg.osqp_settings())
-    z = np.zeros(qp.nz)
-    z[: qp.nX] = qp.scaling.scale_x(guess.x).ravel()
-    z[qp.off_u: qp.off_tr] = (guess.u / qp.scaling.u_scale).ravel()
+    z = qp.variables_from(guess.x, guess.u)
     y_est = qp.estimate_duals(z)
     qp.solver.update_settings(max_iter=100000, eps_abs=1e-7, eps_rel=1e-7)
     qp.solver.warm_start(x=z, y=np.zeros(qp.n_rows))

@@ -35,14 +35,12 @@ def _recording_solve(self, *args, **kwargs):
     return res
 
 
-def _warm_with_duals(self, x, u, estimate_duals=False):
+def _warm_with_duals(self, x, u, estimate_duals=False, equality_start=False):
     _warm(self, x, u, estimate_duals=False)
     y = _inject.get("y")
     if y is not None and y.shape == (self.n_rows,):
-        z = np.zeros(self.nz)
-        z[: self.nX] = self.scaling.scale_x(x).ravel()
-        z[self.off_u: self.off_tr] = (u / self.scaling.u_scale).ravel()
-        self.solver.warm_start(x=z, y=y)
+        self.solver.warm_start(x=self.variables_from(x, u), y=y)
+    return False  # as warm_start_from: no equality start
 
 
 def main() -> None:
