@@ -6,7 +6,8 @@ size rho from its initial 0.1 to 0.3-8 by two to four adaptive updates. This pro
 *validation* seed (2000; training used 1, the test sets 1000) cold and with ``auto`` under variants
 of the settings GustoConfig does not expose (adaptive-rho tolerance, initial rho), plus one
 diagnostic that no solver could use: ``own_rho`` restarts each plan with the initial rho set to
-the value its first QP ended at in a default run, so that the first QP needs no rho adaptation.
+the value its first QP ended at in a default run, so that the first QP needs no rho adaptation;
+the ``fixed`` variants switch adaptation off (rho held at its initial value).
 Per set it writes the mean QP iterations, auto's cut and the share of instances where auto needs
 more than 5 % more QP iterations than cold (issue 6's "never worse" test). Each variant patches
 the unpatched solver methods in the worker process that runs it; the package is not changed.
@@ -38,6 +39,9 @@ VARIANTS: dict[str, dict] = {
     "rho=1": {"rho": 1.0},
     "rho=0.5, adaptive_rho_tolerance=2": {"rho": 0.5, "adaptive_rho_tolerance": 2.0},
     "own_rho": {},
+    "rho=0.5 fixed": {"rho": 0.5, "adaptive_rho": False},
+    "rho=1 fixed": {"rho": 1.0, "adaptive_rho": False},
+    "rho=2 fixed": {"rho": 2.0, "adaptive_rho": False},
 }
 # TransOnly is left out: auto takes the cold guess there, so every variant is level by construction
 SETS = [(env, cat) for env in ("granite", "iss") for cat in CATEGORIES if cat != "TransOnly"] + \
