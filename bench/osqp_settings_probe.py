@@ -42,6 +42,9 @@ VARIANTS: dict[str, dict] = {
     "rho=0.5 fixed": {"rho": 0.5, "adaptive_rho": False},
     "rho=1 fixed": {"rho": 1.0, "adaptive_rho": False},
     "rho=2 fixed": {"rho": 2.0, "adaptive_rho": False},
+    "adaptive_rho_interval=25": {"adaptive_rho_interval": 25},
+    "adaptive_rho_interval=100": {"adaptive_rho_interval": 100},
+    "adaptive_rho_interval=200": {"adaptive_rho_interval": 200},
 }
 # TransOnly is left out: auto takes the cold guess there, so every variant is level by construction
 SETS = [(env, cat) for env in ("granite", "iss") for cat in CATEGORIES if cat != "TransOnly"] + \
