@@ -6,7 +6,7 @@ this script measures how often the *cold start itself* fails that test against a
 differs in nothing that matters:
 
 * ``null_rho``: cold again with OSQP's initial step size rho 1 % larger (0.101 instead of 0.1; the
-  same QPs, the same solutions, rho adapts within the first 50 iterations anyway);
+  same QPs, the same solutions; OSQP's adaptation may replace rho from iteration 50 on anyway);
 * ``null_nudge``: cold again from the straight line with its interior positions moved by 0.1 mm
   (normal noise, seeded per instance; granite keeps its plane).
 
