@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -51,11 +50,12 @@ def test_nn_guess_fits_any_grid_and_converges():
         assert np.allclose(np.linalg.norm(guess.x[:, 6:10], axis=1), 1.0)
         result = plan(p, initial_guess="nn")
         assert result.initial_guess == "nn" and result.solved, result.message
+    # speed is a benchmark (bench/learning/inference_bench.py, the 2 ms budget), not a timed assert;
+    # here: one batch-of-one prediction is finite, has the 76 outputs and is repeatable
     features = np.zeros((1, 20))
-    t0 = time.perf_counter()
-    for _ in range(20):
-        model.predict(features)
-    assert (time.perf_counter() - t0) / 20 < 0.02  # the bench (bench/learning) measures the 2 ms budget
+    first = model.predict(features)
+    assert first.shape == (1, 76) and np.all(np.isfinite(first))
+    assert np.array_equal(model.predict(features), first)
 
 
 def test_granite_and_obstacle_warm_starts_converge():
