@@ -36,12 +36,13 @@ import numpy as np
 from planner_scp.auto_guess import auto_guess
 from planner_scp.guesses import cold_guess
 from planner_scp.gusto import GustoConfig, plan
+from planner_scp.learning.evaluate import AUTO_WORSE_MARGIN
 from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT, sample_problem
 from planner_scp.trajectory import Trajectory
 
 SETS = [(env, cat) for env in ("granite", "iss") for cat in CATEGORIES] + \
        [(HARD_ENVIRONMENT, cat) for cat in HARD_CATEGORIES]
-WORSE = 1.05  # issue 6: "worse than cold by more than 5 % QP iterations"
+WORSE = 1.0 + AUTO_WORSE_MARGIN  # issue 6: "worse than cold by more than 5 % QP iterations"
 NUDGE_M = 1e-4
 
 
@@ -78,7 +79,8 @@ def _share(worse: np.ndarray) -> dict:
 
 
 def summarise(rows: list[dict]) -> dict:
-    """Per set: the bar's single-solve test, the two null tests, and the draw-averaged test."""
+    """Per set: the bar's single-solve test, the two null tests, and the draw-averaged test
+    (every row has at least two draws: ``main`` refuses fewer)."""
     out = {}
     for env, cat in SETS:
         name = f"{env}/{cat}"
@@ -89,24 +91,23 @@ def summarise(rows: list[dict]) -> dict:
         cold = np.array([r["cold"] for r in ok], float)
         auto = np.array([r["auto"] for r in ok], float)
         nudge = np.array([r["cold_nudged"] for r in ok], float)
-        spread = cold.std(axis=1) / cold.mean(axis=1) if cold.shape[1] > 1 else np.zeros(len(ok))
         out[name] = {
             "n": len(ok), "not_all_solved": len(mine) - len(ok),
             "cold_qp_mean": float(cold[:, 0].mean()), "auto_qp_mean": float(auto[:, 0].mean()),
             "auto_cut": float(1 - auto[:, 0].mean() / cold[:, 0].mean()),
             "single": _share(auto[:, 0] > WORSE * cold[:, 0]),
-            "null_rho": _share(cold[:, 1] > WORSE * cold[:, 0]) if cold.shape[1] > 1 else None,
+            "null_rho": _share(cold[:, 1] > WORSE * cold[:, 0]),
             "null_nudge": _share(nudge > WORSE * cold[:, 0]),
             "expected": _share(auto.mean(axis=1) > WORSE * cold.mean(axis=1)),
             "beyond_noise": _share(auto.min(axis=1) > WORSE * cold.max(axis=1)),
             "expected_cut": float(1 - auto.mean() / cold.mean()),
-            "cold_draw_cv_median": float(np.median(spread)),
+            "cold_draw_cv_median": float(np.median(cold.std(axis=1) / cold.mean(axis=1))),
         }
     return out
 
 
-def _cell(s: dict | None) -> str:
-    return "-" if s is None else f"{s['share']:.0%} ({s['count']})"
+def _cell(s: dict) -> str:
+    return f"{s['share']:.0%} ({s['count']})"
 
 
 def markdown(summary: dict) -> str:

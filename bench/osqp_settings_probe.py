@@ -29,6 +29,7 @@ import osqp
 import planner_scp.qp as qpm
 from planner_scp import gusto
 from planner_scp.auto_guess import auto_guess
+from planner_scp.learning.evaluate import AUTO_WORSE_MARGIN
 from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT, sample_problem
 
 VARIANTS: dict[str, dict] = {
@@ -46,6 +47,7 @@ VARIANTS: dict[str, dict] = {
     "adaptive_rho_interval=100": {"adaptive_rho_interval": 100},
     "adaptive_rho_interval=200": {"adaptive_rho_interval": 200},
 }
+WORSE = 1.0 + AUTO_WORSE_MARGIN  # issue 6: "worse than cold by more than 5 % QP iterations"
 # TransOnly is left out: auto takes the cold guess there, so every variant is level by construction
 SETS = [(env, cat) for env in ("granite", "iss") for cat in CATEGORIES if cat != "TransOnly"] + \
        [(HARD_ENVIRONMENT, cat) for cat in HARD_CATEGORIES]
@@ -103,8 +105,8 @@ def run_variant(name: str, per_set: int, seed: int, num_knots: int) -> dict:
             "n": len(pairs), "not_both_solved": per_set - len(pairs),
             "cold_qp_mean": float(cold.mean()) if pairs else None, "auto_qp_mean": float(auto.mean()) if pairs else None,
             "auto_cut": float(1 - auto.mean() / cold.mean()) if pairs else None,
-            "auto_worse_5pct_share": float(np.mean(auto > 1.05 * cold)) if pairs else None,
-            "auto_worse_5pct_count": int(np.sum(auto > 1.05 * cold)),
+            "auto_worse_5pct_share": float(np.mean(auto > WORSE * cold)) if pairs else None,
+            "auto_worse_5pct_count": int(np.sum(auto > WORSE * cold)),
         }
     return {"settings": VARIANTS[name], "seconds": round(time.time() - t0, 1), "sets": summary}
 

@@ -28,9 +28,10 @@ import numpy as np
 from planner_scp import gusto
 from planner_scp.auto_guess import auto_guess
 from planner_scp.guesses import resolve_guess
+from planner_scp.learning.evaluate import AUTO_WORSE_MARGIN
 from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT, sample_problem
 
-WORSE = 1.05
+WORSE = 1.0 + AUTO_WORSE_MARGIN  # issue 6: "worse than cold by more than 5 % QP iterations"
 
 
 def parse_arm(arm: str) -> tuple[str, float, bool]:
