@@ -88,7 +88,7 @@ def main() -> None:
     parser.add_argument("--per-set", type=int, default=100)
     parser.add_argument("--seed", type=int, default=2000)
     parser.add_argument("--num-knots", type=int, default=40)
-    parser.add_argument("--categories", nargs="*", default=list(CATEGORIES))
+    parser.add_argument("--categories", nargs="*", default=list(CATEGORIES), choices=list(CATEGORIES))
     parser.add_argument("--hard", action=argparse.BooleanOptionalAction, default=None,
                         help="the harder ISS sets too (default: when no --categories is given)")
     parser.add_argument("--arms", nargs="+", default=["nn@0.1", "nn@1", "auto@0.1", "auto@1"])
