@@ -18,7 +18,8 @@ Interface (relative names):
 A MOVE (Astrobee's FSM, transitions [4] [5] [6] [8] [11] [12]; replanning [9] [10] [13] [24]):
 
 1. Accepted only in IDLE/STOPPED (else NOT_IN_WAITING_MODE); empty -> UNEXPECTED_EMPTY_STATES;
-   frame other than ``world`` -> INVALID_REFERENCE_FRAME; no fresh pose -> CANNOT_QUERY_ROBOT_POSE;
+   frame other than ``world`` -> INVALID_REFERENCE_FRAME; no loc/pose within ``pose_timeout`` before
+   or after the goal -> CANNOT_QUERY_ROBOT_POSE;
    within (tolerance_pos, tolerance_att) of every requested state -> ALREADY_THERE.
 2. PLANNING: the current pose is prepended; the ``planner`` parameter picks a registered planner
    (else PLAN_FAILED). Once its topics and parameter service are up (``timeout_plan_connected``),
@@ -143,6 +144,7 @@ class _Motion:
     received: float
     planner: str = ""
     plan_id: GoalId | None = None
+    pose_deadline: float | None = None  # set while the goal waits for a fresh loc/pose (monotonic s)
     plan_phase: str = ""  # connecting | configuring | waiting
     plan_connect_deadline: float = 0.0
     plan_deadline: float = 0.0
@@ -281,6 +283,10 @@ class ChoreographerNode(Node):
         p, q = rc.pose_arrays(msg.pose)
         with self._lock:
             self._pose = (p, q, time.monotonic())
+            m = self._motion
+            if m is not None and m.pose_deadline is not None:
+                m.pose_deadline = None
+                self._begin_motion((p.copy(), q.copy()))
 
     def pose_received_at(self) -> float | None:
         """``time.monotonic()`` when the latest loc/pose arrived (None before the first)."""
@@ -297,9 +303,11 @@ class ChoreographerNode(Node):
     def _on_goal(self, msg: Path) -> None:
         goal_id = rc.goal_id_of(msg.header.stamp)
         with self._lock:
-            if self.state not in (MotionState.IDLE, MotionState.STOPPED):
+            if self.state not in (MotionState.IDLE, MotionState.STOPPED) or self._motion is not None:
+                doing = (f"waiting for a robot pose for goal {self._motion.goal_id}"
+                         if self._motion is not None and self._motion.pose_deadline is not None else self.state.name)
                 self._reply(goal_id, MotionResponse.NOT_IN_WAITING_MODE,
-                            f"the choreographer is {self.state.name}; wait for the result or cancel the goal")
+                            f"the choreographer is {doing}; wait for the result or cancel the goal")
                 return
             values = self._values
             mode = self._modes.get(values["flight_mode"])
@@ -314,18 +322,28 @@ class ChoreographerNode(Node):
                 self._reply(goal_id, MotionResponse.INVALID_REFERENCE_FRAME,
                             f"reference frame '{frame}' is not 'world' (no transforms are available)")
                 return
+            states = [rc.pose_arrays(ps.pose) for ps in msg.poses]
+            self._motion = _Motion(goal_id, states, mode, time.monotonic())
             pose = self.current_pose()
             if pose is None:
-                self._reply(goal_id, MotionResponse.CANNOT_QUERY_ROBOT_POSE,
-                            f"no robot pose on loc/pose within the last {values['pose_timeout']:g} s")
+                # A process that was not scheduled for a while (a full garbage collection, a loaded
+                # machine) sees every pose as stale at first: loc/pose gets one more pose_timeout from
+                # now (see _on_pose and _tick) before the goal is refused.
+                self._motion.pose_deadline = time.monotonic() + values["pose_timeout"]
                 return
-            states = [rc.pose_arrays(ps.pose) for ps in msg.poses]
-            if all(motion.within_tolerance(pose[0], pose[1], p, q, values["tolerance_pos"], values["tolerance_att"])
-                   for p, q in states):
-                self._reply(goal_id, MotionResponse.ALREADY_THERE, "Already on the requested setpoint")
-                return
-            self._motion = _Motion(goal_id, states, mode, time.monotonic())
-            self._start_plan(pose, MotionState.PLANNING)
+            self._begin_motion(pose)
+
+    def _begin_motion(self, pose: tuple[np.ndarray, np.ndarray]) -> None:
+        """The accepted goal from ``pose``: ALREADY_THERE, or PLANNING."""
+        m = self._motion
+        assert m is not None
+        values = self._values
+        if all(motion.within_tolerance(pose[0], pose[1], p, q, values["tolerance_pos"], values["tolerance_att"])
+               for p, q in m.states):
+            self._motion = None
+            self._reply(m.goal_id, MotionResponse.ALREADY_THERE, "Already on the requested setpoint")
+            return
+        self._start_plan(pose, MotionState.PLANNING)
 
     def _on_cancel(self, msg: Header) -> None:
         goal_id = rc.goal_id_of(msg.stamp)
@@ -614,7 +632,13 @@ class ChoreographerNode(Node):
             if m is None:
                 return
             now = time.monotonic()
-            if self.state in (MotionState.PLANNING, MotionState.REPLANNING):
+            if m.pose_deadline is not None:
+                if now > m.pose_deadline:
+                    self._motion = None
+                    self._reply(m.goal_id, MotionResponse.CANNOT_QUERY_ROBOT_POSE,
+                                f"no robot pose on loc/pose within {self._values['pose_timeout']:g} s "
+                                "before or after the goal")
+            elif self.state in (MotionState.PLANNING, MotionState.REPLANNING):
                 if m.plan_phase == "connecting":
                     self._advance_plan()
                 if m.plan_phase in ("connecting", "configuring") and now > m.plan_connect_deadline:
@@ -628,8 +652,9 @@ class ChoreographerNode(Node):
                                       f"{self._values['timeout_plan_response']:g} s (watchdog)")
             elif self.state in (MotionState.HALTING, MotionState.REPLAN_WAIT) and now >= m.wait_until:
                 pose = self.current_pose()
-                if pose is None:
-                    self._finish(MotionResponse.CANNOT_QUERY_ROBOT_POSE, "no robot pose to replan from")
+                if pose is None:  # as for a new goal: loc/pose gets pose_timeout more
+                    if now > m.wait_until + self._values["pose_timeout"]:
+                        self._finish(MotionResponse.CANNOT_QUERY_ROBOT_POSE, "no robot pose to replan from")
                     return
                 self._start_plan(pose, MotionState.REPLANNING)
             elif self.state is MotionState.CONTROLLING and now - m.last_motion_feedback >= FEEDBACK_PERIOD_S:

@@ -88,7 +88,8 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
               _positive),
     ParamSpec("robot_radius", 0.26, "double", "sphere radius validated against the zones, m", _range(0.0, 1.0)),
     ParamSpec("validation_rate", 10.0, "double", "resampling rate of the validation, Hz", _range(1.0, 100.0)),
-    ParamSpec("pose_timeout", 1.0, "double", "loc/pose older than this (wall clock) counts as no pose, s", _positive),
+    ParamSpec("pose_timeout", 1.0, "double", "loc/pose older than this (wall clock) counts as no pose; a MOVE "
+              "or replan without one waits this long for one before CANNOT_QUERY_ROBOT_POSE, s", _positive),
     ParamSpec("plan_max_iterations", -1, "int", "pushed as the planner's max_iterations", _range(1, 1000, (-1,))),
     ParamSpec("plan_osqp_max_iter", -1, "int", "pushed as osqp_max_iter", _range(1, 1_000_000, (-1,))),
     ParamSpec("plan_osqp_eps_abs", -1.0, "double", "pushed as osqp_eps_abs", _range(1e-12, 1.0, (-1.0,))),

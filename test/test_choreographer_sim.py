@@ -264,21 +264,34 @@ def test_tracking_violation_without_and_with_replanning():
 
 
 def test_lost_localization_means_no_pose():
-    # The default 1 s timeout: a shorter one made the recovery move fail when the suite's load stalled loc/pose.
-    chor_params = {"planner": "trapezoidal", "pose_timeout": 1.0}
-    with (hard_timeout(60), reserve_domain_id() as lease,
+    # 3 s: far above what the suite's load can stall loc/pose by. Lost, the estimate dead-reckons away at
+    # 0.01 m/s and the robot holding it drifts with it: at 2x real time it stays 25 s in the 0.5 m margin.
+    timeout = 3.0
+    chor_params = {"planner": "trapezoidal", "pose_timeout": timeout}
+    with (hard_timeout(90), reserve_domain_id() as lease,
           SimSystem(domain_id=lease.domain_id, record=False, with_planner=False, choreographer_params=chor_params,
-                    simulator_params=FAST_SIM) as system):
+                    simulator_params={"real_time_factor": 2.0, "telemetry_rate_hz": 10.0}) as system):
         system.wait_ready(planners=["trapezoidal"], topics=())
-        sim, chor = system.simulator, system.choreographer
+        sim, chor, c = system.simulator, system.choreographer, system.client
         (bad,) = sim.set_parameters(to_parameters({"lost_regions": [1.0, 2.0, 3.0]}))
         assert not bad.successful and "multiple of 6" in bad.reason
-        lost = [10.7, -7.2, 4.7, 11.1, -6.8, 5.1]  # around the start pose: fault injected at run time
+        lost = [10.4, -7.5, 4.4, 11.4, -6.5, 5.4]  # around the start pose: fault injected at run time
         assert sim.set_parameters(to_parameters({"lost_regions": lost}))[0].successful
-        wait_for(lambda: chor.current_pose() is None, 5.0, "loc/pose to stop")
+        wait_for(lambda: chor.current_pose() is None, 10.0, "loc/pose to stop")
+        t0 = time.monotonic()
         code, message, _ = system.move([GOAL], timeout_s=20)
         assert code == MotionResponse.CANNOT_QUERY_ROBOT_POSE and "no robot pose" in message
+        assert time.monotonic() - t0 >= timeout  # it waited for a pose before refusing
+        # a goal waiting for its pose: a second goal is refused, a cancel ends it
+        waiting = c.send_move([GOAL])
+        wait_for(lambda: chor.busy, 10.0, "the goal to wait for a pose")
+        code, message, _ = c.wait_result(c.send_move([GOAL]), 10)
+        assert code == MotionResponse.NOT_IN_WAITING_MODE and "waiting for a robot pose" in message
+        c.cancel(waiting)
+        assert c.wait_result(waiting, 10)[0] == MotionResponse.CANCELLED
+        # localization comes back while a goal waits: the goal flies
+        waiting = c.send_move([GOAL])
+        wait_for(lambda: chor.busy, 10.0, "the goal to wait for a pose")
         assert sim.set_parameters(to_parameters({"lost_regions": []}))[0].successful
-        wait_for(lambda: chor.current_pose() is not None, 5.0, "loc/pose to come back")
-        code, message, _ = system.move([GOAL], timeout_s=30)
+        code, message, _ = c.wait_result(waiting, 30)
         assert code == MotionResponse.SUCCESS, message
