@@ -58,6 +58,7 @@ from planner_scp.node_logic import (
     check_request,
     choose_initial_guess,
     level_for,
+    preload_initial_guess,
     response_for,
     validate_parameter,
 )
@@ -148,6 +149,10 @@ class PlannerNode(Node):
         self.create_timer(FEEDBACK_PERIOD_S, self._on_feedback_timer)
 
         import planner_scp.gusto  # noqa: F401 - load OSQP and the solver now, not on the first goal
+
+        note = preload_initial_guess(self._settings.initial_guess, self._settings.model_path)  # and torch
+        if note:
+            self.get_logger().warning(note)
 
         self._worker = threading.Thread(target=self._run, name="planner_scp-worker", daemon=True)
         self._worker.start()

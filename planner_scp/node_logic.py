@@ -456,6 +456,24 @@ def _limit_torch_threads() -> None:
         _TORCH_CONFIGURED = True
 
 
+def preload_initial_guess(kind: str, model_path: str = "") -> str:
+    """Load torch and the model(s) of ``kind`` now (see :func:`planner_scp.learning.warm_start.preload`).
+
+    Returns "" or why it failed: a failure costs nothing more than a note, since every plan falls back
+    to the cold guess anyway when its learned guess is unavailable (:func:`choose_initial_guess`).
+    """
+    if kind == "cold":
+        return ""
+    _limit_torch_threads()
+    try:
+        from planner_scp.learning import warm_start  # type: ignore[attr-defined]
+
+        warm_start.preload(kind, model_path or None)
+    except Exception as exc:  # noqa: BLE001 - the plan will say so again and use cold
+        return f"{kind} initial guess not loaded ({type(exc).__name__}: {exc}); plans will fall back to cold"
+    return ""
+
+
 def choose_initial_guess(problem: PlanProblem, kind: str, model_path: str = "") -> tuple[Any, str, str]:
     """(initial_guess argument for ``gusto.plan``, kind actually used, note).
 

@@ -153,6 +153,26 @@ def test_cold_guess_passes_through_and_a_missing_learned_guess_falls_back(monkey
     assert guess == "cold" and kind == "cold" and "FileNotFoundError" in note
 
 
+def test_preload_loads_the_learned_model_once_and_a_broken_one_is_a_note(monkeypatch, tmp_path):
+    from planner_scp.learning import warm_start as ws
+
+    loaded: list[str] = []
+    real = ws.load_model
+    monkeypatch.setattr(ws, "load_model", lambda key: loaded.append(key) or real(key))
+    monkeypatch.setattr(ws, "_CACHE", {})
+    assert nl.preload_initial_guess("cold") == "" and loaded == []
+    assert nl.preload_initial_guess("nn_set") == ""
+    assert loaded == [str(ws.default_set_model_path())]
+    p = nl.build_problem(request(START, GOAL), nl.PlannerSettings.from_parameters({"num_knots": 20}), Zones())
+    guess, kind, note = nl.choose_initial_guess(p, "nn_set")
+    assert kind == "nn_set" and note == "" and guess.is_finite()
+    assert len(loaded) == 1  # the first plan loads nothing more
+    note = nl.preload_initial_guess("nn", str(tmp_path / "missing"))
+    assert "nn initial guess not loaded" in note and "fall back to cold" in note
+    with pytest.raises(ValueError, match="unknown initial guess kind 'rrt'"):
+        ws.preload("rrt")
+
+
 def test_segment_from_a_gusto_trajectory(iss_translation):
     result = plan(iss_translation)
     assert result.solved, result.message

@@ -92,6 +92,23 @@ def load_cached(path: str | Path | None = None) -> WarmStartModel | SetWarmStart
     return model
 
 
+def preload(kind: str, model_path: str | Path | None = None) -> None:
+    """Load now what initial guess ``kind`` will use (torch, its model; for ``auto`` the OOD detector too).
+
+    For a node at start-up: importing torch alone takes seconds, and many more inside a busy
+    process, which the first plan must not pay against its deadline. Raises what loading raises.
+    """
+    if kind == "cold":
+        return
+    if kind not in (*LEARNED_KINDS, "auto"):
+        raise ValueError(f"unknown initial guess kind {kind!r} (known: cold, nn, nn_set, auto)")
+    load_cached(model_path or (default_set_model_path() if kind == "nn_set" else None))
+    if kind == "auto":
+        from planner_scp.learning.ood import default_detector
+
+        default_detector()
+
+
 def fix_endpoints(x: np.ndarray, x_start: np.ndarray, x_goal: np.ndarray) -> np.ndarray:
     """Blend the endpoint errors away linearly in tau and renormalise quaternions (vectorised).
 
