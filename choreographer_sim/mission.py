@@ -150,9 +150,9 @@ class MissionRunner:
             if key not in params:
                 params[key] = PLANNER_PARAMETERS[key].default
         if not params["model_path"]:
-            from planner_scp.learning.warm_start import default_model_path, default_set_model_path
+            from planner_scp.learning.warm_start import model_path_for
 
-            params["model_path"] = str(default_set_model_path() if initial_guess == "nn_set" else default_model_path())
+            params["model_path"] = str(model_path_for(initial_guess))
         out: dict[str, Any] = {}
         for key, value in params.items():
             if key in PUSHED:

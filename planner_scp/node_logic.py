@@ -464,9 +464,8 @@ def preload_initial_guess(kind: str, model_path: str = "") -> str:
     """
     if kind == "cold":
         return ""
-    _limit_torch_threads()
     try:
-        from planner_scp.learning import warm_start  # type: ignore[attr-defined]
+        from planner_scp.learning import warm_start
 
         warm_start.preload(kind, model_path or None)
     except Exception as exc:  # noqa: BLE001 - the plan will say so again and use cold

@@ -69,6 +69,13 @@ def default_set_model_path() -> Path:
     return Path(os.environ.get(SET_MODEL_ENV) or models_dir() / "obstacle_set")
 
 
+def model_path_for(kind: str, model_path: str | Path | None = None) -> Path:
+    """The model initial guess ``kind`` uses: ``model_path`` if given, else its shipped one (nn_set: the set model)."""
+    if model_path:
+        return Path(model_path)
+    return default_set_model_path() if kind == "nn_set" else default_model_path()
+
+
 def _single_thread() -> None:
     global _threads_set
     if not _threads_set:
@@ -102,7 +109,7 @@ def preload(kind: str, model_path: str | Path | None = None) -> None:
         return
     if kind not in (*LEARNED_KINDS, "auto"):
         raise ValueError(f"unknown initial guess kind {kind!r} (known: cold, nn, nn_set, auto)")
-    load_cached(model_path or (default_set_model_path() if kind == "nn_set" else None))
+    load_cached(model_path_for(kind, model_path))
     if kind == "auto":
         from planner_scp.learning.ood import default_detector
 
