@@ -58,6 +58,9 @@ DUAL_REGULARISATION = 1e-8
 EQUALITY_START_PROXIMAL = 1e-6
 #: dual regularisation of its KKT system (the equality rows include dependent pairs, as above)
 EQUALITY_START_REGULARISATION = 1e-9
+#: a held row's multiplier of the wrong sign smaller than this (relative to the largest) is rounding, not a
+#: row that would leave its bound: the regularisation above leaves ~1e-7 on dependent rows
+EQUALITY_START_SIGN_TOL = 1e-6
 #: a multiplier of the equality-constrained start beyond this means a (near-)singular KKT system
 EQUALITY_START_MAX_DUAL = 1e6
 
@@ -522,13 +525,18 @@ class ConvexSubproblem:
         Minimises the QP's cost plus ``EQUALITY_START_PROXIMAL/2 |z' - z|^2`` subject to its
         equality rows (dynamics, initial state, terminal rest, planar fixes), slacks at zero, the
         rows active at ``z`` (as in :meth:`estimate_duals`) held at their bounds, and the terminal
-        pose held where the guess ends (the goal) unless its tolerance rows are among those: one
-        sparse KKT solve, repeated (at most 3 times) without the held rows whose multiplier has the
-        wrong sign. The result obeys the linearised dynamics exactly and spends the least control
-        effort doing so, which is what the first QP's solution does where the rows held are the ones
-        binding there; at the QP's solution it returns that solution and its multipliers. The KKT
-        multipliers are the start's duals, a held terminal position's written onto the goal-ball rows
-        (nonnegative least squares), which carry it in the QP. ADMM's first QP then starts near its
+        position, where the guess ends it at the goal, moved to the goal ball's vertex that the
+        held position's multiplier pulls towards (:meth:`_goal_vertex`: the QP's solution ends on
+        the ball's surface, and a start held at its centre spreads the terminal multiplier, the
+        largest of the QP's, over the wrong rows): one sparse KKT solve with the
+        goal held, one with the vertex, repeated (at most 4 more times) without the held rows whose
+        multiplier has the wrong sign. The result obeys the linearised dynamics exactly and spends
+        the least control effort doing so, which is what the first QP's solution does where the rows
+        held are the ones binding there; at the QP's solution it returns that solution and its
+        multipliers, and without a box in the way its multipliers are the QP's from any guess
+        (``test_equality_start``). The KKT multipliers are the start's duals (where no vertex is
+        found, a held terminal position's are written onto the goal-ball rows by nonnegative least
+        squares). ADMM's first QP then starts near its
         solution instead of at a guess that violates the linearised dynamics (measured:
         ``bench/README.md``, "Equality-constrained start"). None if the guess is not finite or the
         system is (near-)singular; the caller then falls back to :meth:`estimate_duals`.
@@ -553,7 +561,8 @@ class ConvexSubproblem:
         if hold_goal:
             held[goal_rows] = True
         y = np.zeros(self.n_rows)
-        for _ in range(3):
+        released = False
+        for _ in range(6):
             target = np.where(equality | at_lower, lo, np.where(at_upper, hi, az))  # held rows: where z has them
             target[self.slack_rows] = 0.0
             idx = np.flatnonzero(equality | held | at_upper | at_lower)
@@ -568,18 +577,48 @@ class ConvexSubproblem:
                 return None
             y[:] = 0.0
             y[idx] = sol[self.nz:]
-            wrong = (at_upper & (y < 0)) | (at_lower & (y > 0))  # the row would rather leave its bound
+            if hold_goal and not released:
+                released = True
+                vertex = self._goal_vertex(y[goal_rows], lo[goal_rows], hi[goal_rows])
+                if vertex is not None:  # end on the ball's vertex the held multiplier pulls towards instead
+                    hold_goal, held[goal_rows] = False, False
+                    at_upper[ball.start + np.flatnonzero(vertex)] = True
+                    continue
+            sign_tol = EQUALITY_START_SIGN_TOL * max(1.0, float(np.max(np.abs(y))))
+            wrong = (at_upper & (y < -sign_tol)) | (at_lower & (y > sign_tol))  # the row would rather leave its bound
+            wrong[ball] = False  # the terminal vertex stays: without it the terminal position would be free
             if not wrong.any():
                 break
+            y[wrong] = 0.0  # what is left if this was the last pass
             at_upper &= ~wrong
             at_lower &= ~wrong
-        y[(at_upper & (y < 0)) | (at_lower & (y > 0))] = 0.0
-        z_eq = sol[: self.nz]
+        np.maximum(y[ball], 0.0, out=y[ball])
         if hold_goal:
             # the terminal position's multiplier belongs to the goal-ball rows (upper bounds: y >= 0)
             y[ball], _ = nnls(BALL_DIRECTIONS.T, y[goal_rows])
             y[goal_rows] = 0.0
-        return z_eq, y
+        return sol[: self.nz], y
+
+    def _goal_vertex(self, pull: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
+        """Goal-ball rows tight where a terminal position held at the goal would go if released.
+
+        ``pull`` is the held position's multiplier: the first-order gain in cost per (scaled) metre
+        the terminal position moves; ``lower``/``upper`` its bounds (keep-in box, a planar robot's fixed
+        height). The QP's solution ends where the ball's polytope is furthest along the pull (a linear
+        programme over 3 variables: the ball is 1 cm wide, so the cost's curvature across it is
+        negligible), normally at a vertex, where three rows, or two and a fixed height, are tight.
+        None if the pull is zero (the goal is where the cost wants to end) or the programme fails.
+        """
+        from scipy.optimize import linprog
+
+        if not np.any(pull):
+            return None
+        bound = self.u[self.row_blocks["goal_ball"]]
+        box = [(lo_, hi_) for lo_, hi_ in zip(np.maximum(lower, -1e9), np.minimum(upper, 1e9), strict=True)]
+        lp = linprog(-pull, A_ub=BALL_DIRECTIONS, b_ub=bound, bounds=box, method="highs")
+        if lp.status != 0:
+            return None
+        return BALL_DIRECTIONS @ lp.x >= bound - 1e-9 * (1.0 + np.abs(bound))
 
     def estimate_duals(self, z: np.ndarray, passes: int = 3) -> np.ndarray:
         """Multipliers that make a primal point ``z`` (scaled) as close to KKT-stationary as possible.

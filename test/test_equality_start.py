@@ -30,7 +30,7 @@ def _first_subproblem(problem, guess):
 
 
 @pytest.mark.parametrize("name", ["iss_translation", "iss_rotation", "iss_obstacle", "granite_rotation"])
-def test_start_obeys_the_equality_rows_and_ends_at_the_goal(name, request):
+def test_start_obeys_the_equality_rows_and_ends_on_the_goal_ball(name, request):
     problem = request.getfixturevalue(name)
     qp, z = _first_subproblem(problem, cold_guess(problem))
     z_eq, y = qp.equality_start(z)
@@ -39,8 +39,12 @@ def test_start_obeys_the_equality_rows_and_ends_at_the_goal(name, request):
     fixed = (qp.u - qp.l) <= 1e-12 * (1.0 + np.abs(qp.l))
     assert np.max(np.abs(az[fixed] - qp.l[fixed])) < 1e-6  # dynamics, initial state, terminal rest, planar
     assert np.max(np.abs(az[fixed] - qp.l[fixed])) < 1e-3 * np.max(np.abs(a @ z - qp.l)[fixed])  # the guess does not
+    # the terminal position leaves the goal (where the guess ends) for a vertex of the goal ball's polytope
+    rows = qp.row_blocks["goal_ball"]
+    assert np.all(az[rows] <= qp.u[rows] + 1e-7)
+    assert np.count_nonzero(az[rows] >= qp.u[rows] - 1e-7) >= (2 if name.startswith("granite") else 3)
     r_n = slice(NX * qp.N, NX * qp.N + 3)
-    assert np.allclose(z_eq[r_n], z[r_n], atol=1e-7)  # the terminal position stays at the goal
+    assert not np.allclose(z_eq[r_n], z[r_n], atol=1e-7)
     assert np.all(z_eq[qp.off_tr:] == pytest.approx(0.0, abs=1e-7))  # no slack
     # stationarity of the controls: the effort is the least the dynamics allow (cost gradient in the rows' span)
     grad = qp.P @ z_eq + qp.q + a.T @ y
@@ -66,6 +70,34 @@ def test_at_the_qp_solution_the_start_is_that_solution(name, request):
     assert np.max(np.abs(z_eq - res.x)) < 1e-3 * max(np.max(np.abs(res.x)), 1.0)
     a = qp._matrix()
     assert np.linalg.norm(a.T @ (y - res.y)) <= 1e-2 * max(np.linalg.norm(a.T @ res.y), 1.0)
+
+
+@pytest.fixture
+def iss_translation_file():
+    return load_problem(ROOT / "config" / "problems" / "iss_translation.yaml")
+
+
+@pytest.mark.parametrize("name", ["iss_translation_file", "iss_rotation", "granite_rotation"])
+def test_from_the_guess_the_multipliers_are_the_first_qps(name, request):
+    """Away from the QP's solution too: where the first QP's solution ends (on the goal ball) is found
+    before ADMM runs, so without a box in the way the start's multipliers are the QP's, not a
+    least-squares guess at them (a straight line through a box holds keep-out rows the QP's solution
+    leaves: there the start is only nearer)."""
+    problem = request.getfixturevalue(name)
+    guess = cold_guess(problem)
+    tight = GustoConfig(osqp_eps_abs=1e-9, osqp_eps_rel=1e-9, osqp_max_iter=200000)
+    qp = ConvexSubproblem(problem, _linearize(problem, guess.x, guess.u), tight.trust_region_init,
+                          tight.penalty_init, tight.osqp_settings())
+    qp.warm_start_from(guess.x, guess.u)
+    exact = qp.solver.solve(raise_error=False)
+    z = qp.variables_from(guess.x, guess.u)
+    _, y = qp.equality_start(z)
+    a = qp._matrix()
+    size = np.linalg.norm(a.T @ exact.y)
+    error = np.linalg.norm(a.T @ (y - exact.y)) / size
+    estimate_error = np.linalg.norm(a.T @ (qp.estimate_duals(z) - exact.y)) / size
+    assert error < 1e-2
+    assert error < 0.1 * estimate_error
 
 
 def test_non_finite_guess_gets_no_start_and_the_plan_falls_back(iss_rotation):
