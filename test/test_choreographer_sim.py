@@ -5,7 +5,8 @@ holds the expected topics and counts; the plan deadline and the feedback watchdo
 PLAN_FAILED (no hang) and cancel the planner goal; a rejected parameter push fails the plan with
 the planner's reason; validation rejects a trapezoidal segment through a keep-out (the robot does
 not move) while the SCP planner plans around it; tracking-tolerance violations end the motion or,
-with replanning, are recovered; motion-goal errors and a lost pose get their Motion codes.
+with replanning, are recovered; motion-goal errors and a lost pose get their Motion codes, and a
+replan after a halt waits pose_timeout for a fresh pose before it refuses.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from choreographer_sim.codes import MotionResponse
+from choreographer_sim.codes import MotionResponse, MotionState
 from choreographer_sim.system import SimSystem, to_parameters
 from planner_scp import ros_convert as rc
 from planner_scp.node import LATCHED, REGISTER_TOPIC, RELIABLE, plan_topic
@@ -261,6 +262,43 @@ def test_tracking_violation_without_and_with_replanning():
             assert code == MotionResponse.SUCCESS, (message, values)
             assert values["replan_attempts"] == "1" and "position tracking error" in values["last_violation"]
             assert len(fake.goals) == 2  # the plan and the replan from where the robot halted
+
+
+def test_a_replan_without_a_pose_waits_pose_timeout_for_one():
+    """HALTING after a tracking violation, replanning on: the replan starts from a fresh loc/pose.
+    Localization lost during the halt: CANNOT_QUERY_ROBOT_POSE, no earlier than replanning_wait +
+    pose_timeout after the halt, and no replan sent; localization back within that window: the replan
+    flies."""
+    timeout, wait = 2.0, 3.0  # the pose goes stale (2 s) inside the halt's wait (3 s, the largest allowed)
+    lost = [9.9, -8.0, 3.9, 12.2, -5.8, 6.0]  # 1 m around the start: dead reckoning stays inside
+    with hard_timeout(120), reserve_domain_id() as lease:
+        system, fake = _fake_system(lease, "jump", tolerance_max_time=0.2, enable_replanning=True,
+                                    replanning_wait=wait, pose_timeout=timeout)
+        with system:
+            sim, chor, c = system.simulator, system.choreographer, system.client
+            for comes_back in (False, True):
+                fake.goals.clear()  # the fake's first answer jumps: a violation, then the halt
+                wait_for(lambda: chor.current_pose() is not None, 10.0, "a fresh loc/pose")
+                goal = c.send_move([GOAL])
+                wait_for(lambda: chor.state is MotionState.HALTING, 20.0, "the halt after the violation")
+                t_halt = time.monotonic()
+                assert sim.set_parameters(to_parameters({"lost_regions": lost}))[0].successful
+                wait_for(lambda: chor.current_pose() is None, wait, "loc/pose to go stale during the halt")
+                if comes_back:
+                    time.sleep(max(0.0, wait + 0.5 - (time.monotonic() - t_halt)))
+                    assert chor.state is MotionState.HALTING  # past its wait, the replan waits for a pose
+                    assert len(fake.goals) == 1
+                    assert sim.set_parameters(to_parameters({"lost_regions": []}))[0].successful
+                code, message, values = c.wait_result(goal, 30)
+                if comes_back:
+                    assert code == MotionResponse.SUCCESS, (message, values)
+                    assert values["replan_attempts"] == "1" and len(fake.goals) == 2
+                else:
+                    assert code == MotionResponse.CANNOT_QUERY_ROBOT_POSE, message
+                    assert "no robot pose to replan from" in message
+                    assert time.monotonic() - t_halt >= wait + timeout - 0.5
+                    assert len(fake.goals) == 1  # no replan was sent
+                    assert sim.set_parameters(to_parameters({"lost_regions": []}))[0].successful
 
 
 def test_lost_localization_means_no_pose():
