@@ -528,13 +528,16 @@ class ConvexSubproblem:
         position, where the guess ends it at the goal, moved to the goal ball's vertex that the
         held position's multiplier pulls towards (:meth:`_goal_vertex`: the QP's solution ends on
         the ball's surface, and a start held at its centre spreads the terminal multiplier, the
-        largest of the QP's, over the wrong rows): one sparse KKT solve with the
-        goal held, one with the vertex, repeated (at most 4 more times) without the held rows whose
-        multiplier has the wrong sign. The result obeys the linearised dynamics exactly and spends
+        largest of the QP's, over the wrong rows), and the terminal attitude rows, which a guess
+        ending at the goal attitude has inside their box, onto the face their multiplier pulls
+        towards (a start that holds them inside with a multiplier is no KKT point of the QP, and ADMM
+        spends thousands of iterations leaving it): one sparse KKT solve with the terminal pose held,
+        one with it moved, repeated (at most 4 more times) without the held rows whose multiplier
+        has the wrong sign. The result obeys the linearised dynamics exactly and spends
         the least control effort doing so, which is what the first QP's solution does where the rows
         held are the ones binding there; at the QP's solution it returns that solution and its
-        multipliers, and without a box in the way its multipliers are the QP's from any guess
-        (``test_equality_start``). The KKT multipliers are the start's duals (where no vertex is
+        multipliers, and without a box in the way it is the QP's solution and multipliers from any
+        guess (``test_equality_start``). The KKT multipliers are the start's duals (where no vertex is
         found, a held terminal position's are written onto the goal-ball rows by nonnegative least
         squares). ADMM's first QP then starts near its
         solution instead of at a guess that violates the linearised dynamics (measured:
@@ -577,14 +580,22 @@ class ConvexSubproblem:
                 return None
             y[:] = 0.0
             y[idx] = sol[self.nz:]
-            if hold_goal and not released:
-                released = True
-                vertex = self._goal_vertex(y[goal_rows], lo[goal_rows], hi[goal_rows])
+            sign_tol = EQUALITY_START_SIGN_TOL * max(1.0, float(np.max(np.abs(y))))
+            if not released:  # the terminal pose moves to where the held multipliers pull it
+                released, moved = True, False
+                pulled = att[held[att] & (np.abs(y[att]) > sign_tol)]
+                if pulled.size:  # attitude rows held inside their box with a multiplier: onto its face
+                    held[pulled] = False
+                    at_upper[pulled[y[pulled] > 0]] = True
+                    at_lower[pulled[y[pulled] < 0]] = True
+                    moved = True
+                vertex = self._goal_vertex(y[goal_rows], lo[goal_rows], hi[goal_rows]) if hold_goal else None
                 if vertex is not None:  # end on the ball's vertex the held multiplier pulls towards instead
                     hold_goal, held[goal_rows] = False, False
                     at_upper[ball.start + np.flatnonzero(vertex)] = True
+                    moved = True
+                if moved:
                     continue
-            sign_tol = EQUALITY_START_SIGN_TOL * max(1.0, float(np.max(np.abs(y))))
             wrong = (at_upper & (y < -sign_tol)) | (at_lower & (y > sign_tol))  # the row would rather leave its bound
             wrong[ball] = False  # the terminal vertex stays: without it the terminal position would be free
             if not wrong.any():

@@ -13,6 +13,7 @@ from planner_scp.qp import BALL_DIRECTIONS, ConvexSubproblem
 from planner_scp.result import PlanStatus
 
 ROOT = Path(__file__).resolve().parents[1]
+OSQP_CHECK_INTERVAL = 25  # OSQP's default check_termination: iteration counts come in steps of it
 
 
 @pytest.fixture
@@ -79,10 +80,10 @@ def iss_translation_file():
 
 @pytest.mark.parametrize("name", ["iss_translation_file", "iss_rotation", "granite_rotation"])
 def test_from_the_guess_the_multipliers_are_the_first_qps(name, request):
-    """Away from the QP's solution too: where the first QP's solution ends (on the goal ball) is found
-    before ADMM runs, so without a box in the way the start's multipliers are the QP's, not a
-    least-squares guess at them (a straight line through a box holds keep-out rows the QP's solution
-    leaves: there the start is only nearer)."""
+    """Away from the QP's solution too: where the first QP's solution ends (the goal ball's vertex, the
+    faces of the terminal attitude's box) is found before ADMM runs, so without a box in the way the
+    start is the QP's solution and its multipliers, not a least-squares guess at them (a straight line
+    through a box holds keep-out rows the QP's solution leaves: there the start is only nearer)."""
     problem = request.getfixturevalue(name)
     guess = cold_guess(problem)
     tight = GustoConfig(osqp_eps_abs=1e-9, osqp_eps_rel=1e-9, osqp_max_iter=200000)
@@ -91,7 +92,8 @@ def test_from_the_guess_the_multipliers_are_the_first_qps(name, request):
     qp.warm_start_from(guess.x, guess.u)
     exact = qp.solver.solve(raise_error=False)
     z = qp.variables_from(guess.x, guess.u)
-    _, y = qp.equality_start(z)
+    z_eq, y = qp.equality_start(z)
+    assert np.max(np.abs(z_eq - exact.x)) < 1e-3 * max(np.max(np.abs(exact.x)), 1.0)
     a = qp._matrix()
     size = np.linalg.norm(a.T @ exact.y)
     error = np.linalg.norm(a.T @ (y - exact.y)) / size
@@ -118,6 +120,7 @@ def test_first_qp_from_the_start_needs_fewer_admm_iterations_and_the_plan_the_sa
         assert used is equality_start
         firsts.append(qp.solve().iterations)
     assert firsts[1] < firsts[0]
+    assert firsts[1] <= 2 * OSQP_CHECK_INTERVAL  # it starts at the QP's solution: done at its first checks
     base = plan(problem)
     eqs = plan(problem, GustoConfig(equality_start=True))
     assert base.status is PlanStatus.SOLVED and eqs.status is PlanStatus.SOLVED

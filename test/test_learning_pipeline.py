@@ -140,6 +140,12 @@ def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
     assert (tmp_path / "ev" / "instances.csv").read_text().count("\n") == 7
     again = evaluate(tmp_path / "ev", config, jobs=1, progress=False)  # resumes: nothing left to solve
     assert again.summary["groups"]["iss/TransOnly"]["instances"] == 2
+    # rows solved by other code are not resumed into (the fingerprint of the sources that solved them)
+    settings = json.loads((tmp_path / "ev" / "config.json").read_text())
+    settings["code_sha256"] = "0" * 16
+    (tmp_path / "ev" / "config.json").write_text(json.dumps(settings))
+    with pytest.raises(ValueError, match="rows solved by other planner_scp code"):
+        evaluate(tmp_path / "ev", config, jobs=1, progress=False)
 
 
 def test_evaluate_refuses_a_harder_set_outside_the_iss(tmp_path):

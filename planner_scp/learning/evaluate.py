@@ -501,6 +501,22 @@ def _model_meta(config: EvalConfig) -> dict[str, Any]:
     return {"model": str(config.model or "default"), "weights_sha256": hashlib.sha256(pt.read_bytes()).hexdigest()}
 
 
+def code_fingerprint() -> str:
+    """sha256 over the planner_scp package's Python sources: what solved an evaluation's rows.
+
+    A resumed evaluation reuses the rows on disk; after a change to the solver (committed or not)
+    they would silently mix with rows of the new code, so the fingerprint is stored and checked.
+    """
+    import hashlib
+
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def _solver_dirty() -> bool | None:
     """Whether the solver core has uncommitted changes (its owner tunes it while we measure)."""
     import subprocess
@@ -551,13 +567,18 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
     from planner_scp.learning.dataset import _git_commit
 
     settings = {"config": asdict(config), **meta, "git_commit": _git_commit(), "solver_dirty": _solver_dirty(),
+                "code_sha256": code_fingerprint(),
                 "solver_config": GustoConfig().with_overrides(config.solver).to_dict()}
     cfg_path = directory / "config.json"
-    if cfg_path.exists():
+    if cfg_path.exists() and any((directory / "rows").glob("*.json")):
         old = json.loads(cfg_path.read_text())
         keep = ("seed", "num_knots", "solver", "model", "shard_size")
         if any(old["config"].get(k) != settings["config"].get(k) for k in keep) or old["weights_sha256"] != meta["weights_sha256"]:
             raise ValueError(f"{directory} holds an evaluation with other settings or another model; use a new directory")
+        if old.get("code_sha256") != settings["code_sha256"]:
+            raise ValueError(f"{directory} holds rows solved by other planner_scp code (code_sha256 "
+                             f"{old.get('code_sha256')} != {settings['code_sha256']}): resuming would mix the two; "
+                             f"delete {directory / 'rows'} or use a new directory")
     _atomic_text(cfg_path, json.dumps(settings, indent=1, sort_keys=True))
     # index-major order: a run stopped early (or --report-only on a partial run) stays balanced across groups
     tasks = [EvalTask(env, cat, s, min(s + config.shard_size, config.per_category))
