@@ -462,8 +462,6 @@ def preload_initial_guess(kind: str, model_path: str = "") -> str:
     Returns "" or why it failed: a failure costs nothing more than a note, since every plan falls back
     to the cold guess anyway when its learned guess is unavailable (:func:`choose_initial_guess`).
     """
-    if kind == "cold":
-        return ""
     try:
         from planner_scp.learning import warm_start
 

@@ -533,14 +533,14 @@ class ConvexSubproblem:
         towards (a start that holds them inside with a multiplier is no KKT point of the QP, and ADMM
         spends thousands of iterations leaving it): one sparse KKT solve with the terminal pose held,
         one with it moved, repeated (at most 4 more times) without the held rows whose multiplier
-        has the wrong sign. The result obeys the linearised dynamics exactly and spends
-        the least control effort doing so, which is what the first QP's solution does where the rows
-        held are the ones binding there; at the QP's solution it returns that solution and its
-        multipliers, and without a box in the way it is the QP's solution and multipliers from any
-        guess (``test_equality_start``). The KKT multipliers are the start's duals (where no vertex is
+        has the wrong sign. The result obeys the linearised dynamics exactly and spends the least
+        control effort doing so, which is what the first QP's solution does where the rows held are
+        the ones binding there; at the QP's solution it returns that solution and its multipliers,
+        and without a box in the way it is the QP's solution and multipliers from any guess
+        (``test_equality_start``). The KKT multipliers are the start's duals (where no vertex is
         found, a held terminal position's are written onto the goal-ball rows by nonnegative least
-        squares). ADMM's first QP then starts near its
-        solution instead of at a guess that violates the linearised dynamics (measured:
+        squares). ADMM's first QP then starts near its solution instead of at a guess that violates
+        the linearised dynamics (measured:
         ``bench/README.md``, "Equality-constrained start"). None if the guess is not finite or the
         system is (near-)singular; the caller then falls back to :meth:`estimate_duals`.
         """

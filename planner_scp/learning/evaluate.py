@@ -507,8 +507,6 @@ def code_fingerprint() -> str:
     A resumed evaluation reuses the rows on disk; after a change to the solver (committed or not)
     they would silently mix with rows of the new code, so the fingerprint is stored and checked.
     """
-    import hashlib
-
     root = Path(__file__).resolve().parents[1]
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
