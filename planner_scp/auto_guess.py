@@ -2,7 +2,8 @@
 
 Candidates: the learned warm start (``nn``, when a model is available and its input is not
 out-of-distribution by :mod:`planner_scp.learning.ood`), the geometric path around the obstacles,
-and the cold straight line.
+the straight line pushed out of the boxes (``pushed``, where it crosses one) and the cold straight
+line.
 Each is scored on what makes GuSTO's first iterations expensive, all in the QP's scaled units:
 
 * collision depth: summed keep-out violation ``max(d_safe - sd, 0)`` over knots and boxes;
@@ -81,10 +82,13 @@ def score(problem: PlanProblem, traj: Trajectory, kind: str) -> CandidateScore:
 def candidates(problem: PlanProblem, cold: Trajectory | None = None) -> list[tuple[str, Trajectory]]:
     """The candidate guesses available for ``problem`` (the learned one only when usable);
     ``cold``: the problem's cold guess, when the caller has built it already."""
-    from planner_scp.geometric import geometric_guess
+    from planner_scp.geometric import geometric_guess, pushed_guess
     from planner_scp.guesses import cold_guess
 
     out = [("cold", cold_guess(problem) if cold is None else cold), ("geometric", geometric_guess(problem))]
+    pushed = pushed_guess(problem)
+    if pushed is not None:
+        out.append(("pushed", pushed))
     try:
         from planner_scp.learning.warm_start import learned_candidate
     except ImportError:

@@ -2,7 +2,8 @@
 
 Path: the straight line when it clears every box inflated by the safe distance; otherwise the
 shortest path on a grid over the keep-in box (scipy's Dijkstra on the free cells, 26-connected,
-8 on the planar table), shortened by line-of-sight pruning. Timing: the rest-to-rest cubic
+8 on the planar table), shortened by line-of-sight pruning. A second path, :func:`pushed_waypoints`,
+keeps the straight line and pushes its blocked stretch out of each box through one face. Timing: the rest-to-rest cubic
 (minimum-energy) profile along the path's arc length over the problem's horizon; the attitude follows the slerp
 on the same profile. Velocities, rates, forces and moments are the exact derivatives of that
 motion, so the guess is dynamically consistent (up to the corners of the path).
@@ -21,6 +22,11 @@ from planner_scp.trajectory import Trajectory
 
 GRID_RESOLUTION = 0.1  # m
 MAX_CELLS = 400_000
+#: how far beyond the safe distance the pushed path runs (m): a few millimetres, so that rounding
+#: and the 1 cm sampling of :func:`segment_is_free` never put it on the boundary
+PUSH_MARGIN = 0.005
+PUSH_SAMPLES = 400
+PUSH_PASSES = 4
 
 
 def segment_is_free(a: np.ndarray, b: np.ndarray, boxes: list[Box], clearance: float, step: float = 0.01) -> bool:
@@ -102,6 +108,69 @@ def waypoints(problem: PlanProblem) -> np.ndarray:
     return shortcut(path, boxes, clearance)
 
 
+def pushed_waypoints(problem: PlanProblem) -> np.ndarray | None:
+    """The straight line with its stretch inside each inflated box pushed out through one face.
+
+    Per box, the face (within the keep-in box) that needs the least summed push of the line's
+    points inside and leaves the line clear of that box; those points, and their neighbours on
+    either side, move onto that face's plane. Why: from the straight line GuSTO's first QP pushes
+    the knots inside a box out along the signed distance's gradient, through the faces, and often
+    reaches a cheaper local optimum than the grid's shortest way around; this path starts
+    collision-free on that side. None when the straight line is clear (nothing to push) or the
+    pushed line still crosses a box.
+    """
+    boxes, clearance = list(problem.obstacles), problem.safe_distance
+    a, b = problem.start.position, problem.goal.position
+    if segment_is_free(a, b, boxes, clearance):
+        return None
+    env = problem.environment
+    lo_k, hi_k = env.keep_in.lo + problem.robot_radius, env.keep_in.hi - problem.robot_radius
+    axes = (0, 1) if env.planar else (0, 1, 2)
+    pts = a + np.linspace(0.0, 1.0, PUSH_SAMPLES)[:, None] * (b - a)
+    for _ in range(PUSH_PASSES):
+        moved = False
+        for box in boxes:
+            inflated = box.inflated(clearance + PUSH_MARGIN)
+            inside = inflated.contains(pts)
+            if not inside.any():
+                continue
+            near = inside.copy()
+            near[1:] |= inside[:-1]
+            near[:-1] |= inside[1:]
+            faces = sorted((float(np.abs(pts[inside, i] - plane).sum()), i, plane, side)
+                           for i in axes for side, plane in ((-1, inflated.lo[i]), (1, inflated.hi[i]))
+                           if lo_k[i] <= plane <= hi_k[i])
+            for _, i, plane, side in faces:
+                trial = pts.copy()
+                trial[near, i] = np.maximum(pts[near, i], plane) if side > 0 else np.minimum(pts[near, i], plane)
+                if _polyline_is_free(trial, [box], clearance):  # a face opposite the entry would cut through
+                    pts, moved = trial, True
+                    break
+            else:
+                return None
+        if not moved:
+            break
+    if not _polyline_is_free(pts, boxes, clearance):
+        return None
+    return shortcut(_corners(pts), boxes, clearance)
+
+
+def _polyline_is_free(points: np.ndarray, boxes: list[Box], clearance: float, step: float = 0.01) -> bool:
+    """:func:`segment_is_free` for the whole polyline: samples every ``step`` of arc length and every vertex."""
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    at = np.union1d(np.linspace(0.0, arc[-1], max(2, int(np.ceil(arc[-1] / step)) + 1)), arc)
+    samples = np.column_stack([np.interp(at, arc, points[:, i]) for i in range(3)])
+    return all(np.min(box.signed_distance(samples)[0]) >= clearance for box in boxes)
+
+
+def _corners(points: np.ndarray) -> np.ndarray:
+    """The polyline's end points and the points where its direction changes."""
+    seg = np.diff(points, axis=0)
+    seg = seg / np.maximum(np.linalg.norm(seg, axis=1, keepdims=True), 1e-12)
+    turn = np.linalg.norm(seg[1:] - seg[:-1], axis=1) > 1e-9
+    return np.vstack([points[0], points[1:-1][turn], points[-1]])
+
+
 def _rest_to_rest(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """s, ds/dtau, d2s/dtau2 of the cubic 3 t^2 - 2 t^3: the minimum-energy rest-to-rest profile
     of a double integrator (the optimum of a straight, unconstrained move under our cost)."""
@@ -157,3 +226,9 @@ def timed_trajectory(problem: PlanProblem, points: np.ndarray) -> Trajectory:
 def geometric_guess(problem: PlanProblem) -> Trajectory:
     """The geometric initial guess of this module (registered as ``geometric``)."""
     return timed_trajectory(problem, waypoints(problem))
+
+
+def pushed_guess(problem: PlanProblem) -> Trajectory | None:
+    """:func:`pushed_waypoints`, timed like the geometric guess; None where there is no such path."""
+    points = pushed_waypoints(problem)
+    return None if points is None else timed_trajectory(problem, points)

@@ -82,3 +82,32 @@ def test_auto_takes_the_cold_guess_when_the_straight_line_clears_the_boxes_and_b
     assert not cold_suffices(make_problem(iss, start, goal, q1=small, obstacles=across, num_knots=30))
     assert not cold_suffices(make_problem(iss, start, goal, q1=large, obstacles=aside, num_knots=30))
     assert not cold_suffices(make_problem(iss, start, goal, q1=large, num_knots=30))
+
+
+def test_pushed_path_keeps_the_line_and_leaves_the_box_through_one_face(iss, iss_rotation):
+    from planner_scp.geometric import PUSH_MARGIN, pushed_guess, pushed_waypoints
+
+    assert pushed_waypoints(iss_rotation) is None and pushed_guess(iss_rotation) is None  # a clear line: nothing to push
+    # the line x = 10.9 crosses the box off-centre: its +x face (10.95 + margin) needs the least push
+    box = ([10.6, -7.2, 4.6], [10.95, -6.8, 5.1])
+    pb = make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85], obstacles=[box], num_knots=40)
+    pts = pushed_waypoints(pb)
+    assert pts is not None and len(pts) > 2
+    assert all(segment_is_free(a, b, pb.obstacles, pb.safe_distance) for a, b in itertools.pairwise(pts))
+    plane = 10.95 + pb.safe_distance + PUSH_MARGIN
+    assert np.allclose(pts[1:-1, 0], plane) and np.allclose(pts[:, 2], 4.85)  # only x moved, onto that face
+    g = pushed_guess(pb)
+    for b in pb.obstacles:
+        assert np.min(b.signed_distance(g.x[:, :3])[0]) >= pb.safe_distance - 1e-6
+    assert "pushed" in [k for k, _ in candidates(pb)]
+    assert plan(pb, initial_guess=g).solved
+
+
+def test_pushed_path_on_the_table_stays_on_the_table(granite):
+    from planner_scp.geometric import pushed_guess
+
+    pb = make_problem(granite, [0.64, -0.3, -0.675], [-0.2, 0.3, -0.675],
+                      obstacles=[([0.14, -0.21, -2.0], [0.24, 0.09, 0.0])], num_knots=40)
+    g = pushed_guess(pb)
+    assert g is not None and np.allclose(g.x[:, 2], granite.plane_z)
+    assert np.min(pb.obstacles[0].signed_distance(g.x[:, :3])[0]) >= pb.safe_distance - 1e-6
