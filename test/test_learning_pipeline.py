@@ -130,10 +130,12 @@ def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
     hard = [r for r in load_rows(tmp_path / "ev") if r["category"] == "Obs_2"]
     assert len(hard) == 2 and all(r["auto"]["guess"].startswith("auto:") for r in hard)
     assert sum(results["groups"]["iss/Obs_2"]["methods"]["auto"]["picks"].values()) == 2
-    c = np.array([r["cold"]["qp_iterations"] for r in hard if r["cold"]["status"] == "solved"], float)
-    a = np.array([r["auto"]["qp_iterations"] for r in hard if r["cold"]["status"] == "solved"], float)
+    pairs = [r for r in hard if r["cold"]["status"] == "solved"]
+    c = np.array([r["cold"]["qp_iterations"] for r in pairs], float)
+    a = np.array([r["auto"]["qp_iterations"] for r in pairs], float)
+    failed = np.array([r["auto"]["status"] != "solved" for r in pairs])
     verdict = results["auto_bar"]["iss/Obs_2"]
-    assert verdict["share_worse_5pct"] == pytest.approx(np.mean(a > 1.05 * c))
+    assert verdict["share_worse_5pct"] == pytest.approx(np.mean((a > 1.05 * c) | failed))
     assert verdict["never_worse_pass"] == (verdict["share_worse_5pct"] <= 0.05)
     assert results["auto_bar"]["iss/Obs_OOD"]["cut_required"] == pytest.approx(0.30)
     assert "| iss/Obs_2 |" in report.markdown and "never hurt (issue 6)" in report.markdown
@@ -146,6 +148,10 @@ def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
     (tmp_path / "ev" / "config.json").write_text(json.dumps(settings))
     with pytest.raises(ValueError, match="rows solved by other planner_scp code"):
         evaluate(tmp_path / "ev", config, jobs=1, progress=False)
+    # ...but their report can be rebuilt, and keeps the fingerprint of the code that solved them
+    evaluate(tmp_path / "ev", config, jobs=1, progress=False, report_only=True)
+    kept = json.loads((tmp_path / "ev" / "config.json").read_text())
+    assert kept["code_sha256"] == "0" * 16 and kept["report_code_sha256"] != "0" * 16
 
 
 def test_evaluate_refuses_a_harder_set_outside_the_iss(tmp_path):
@@ -180,3 +186,8 @@ def test_compare_pairs_over_the_instances_the_baseline_solved():
     assert out["qp_iterations"]["reduction_of_mean"] == pytest.approx(1 - (400 + 1000 + 3000) / (1000 + 2000 + 1000))
     assert out["reduction_of_mean_all_instances"] == pytest.approx(1 - 44400 / 44000)
     assert out["qp_iterations"]["share_worse"] == pytest.approx(1 / 3)
+    # a failure where cold solved is worse whatever its iteration count (here fewer than cold's)
+    rows[1]["warm"] = run(1500, "max_iterations")
+    out = compare(rows, "warm", reps=50)
+    assert out["qp_iterations"]["share_worse"] == pytest.approx(2 / 3)
+    assert out["qp_iterations"]["share_worse_5pct"] == pytest.approx(2 / 3)

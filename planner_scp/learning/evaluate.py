@@ -231,8 +231,9 @@ def compare(rows: list[dict], method: str, reps: int, seed: int = 0, baseline: s
 
     An instance the baseline fails (an infeasible sample, or one it runs out of SCP iterations on)
     says nothing about what a warm start saves, and its capped iteration count would dominate the
-    mean; instances where only ``method`` fails stay in, with their iterations. The reduction over
-    all instances is kept as ``reduction_of_mean_all_instances``.
+    mean; instances where only ``method`` fails stay in, with their iterations, and count as worse
+    than the baseline whatever their iterations (a plan that fails where cold succeeds is no saving).
+    The reduction over all instances is kept as ``reduction_of_mean_all_instances``.
     """
     rng = np.random.default_rng(seed)
     paired = np.array([bool(r.get(method)) and bool(r.get(baseline)) for r in rows])
@@ -245,14 +246,15 @@ def compare(rows: list[dict], method: str, reps: int, seed: int = 0, baseline: s
     sub = [r for r, h in zip(rows, have, strict=True) if h]
     if not sub:
         return out
+    failed = ~_solved(sub, method)
     for metric in ("qp_iterations", "scp_iterations", "solve_time_s"):
         c, w = _values(sub, baseline, metric), _values(sub, method, metric)
         per = 1.0 - w / np.maximum(c, 1e-300)
         mean, lo, hi = _t_interval(per)
         blo, bhi = _bootstrap_ratio(c, w, reps, rng)
-        worse = int(np.sum(w > c))
+        worse = int(np.sum((w > c) | failed))
         wl, wh = _wilson(worse, len(c))
-        worse_margin = int(np.sum(w > (1.0 + AUTO_WORSE_MARGIN) * c))
+        worse_margin = int(np.sum((w > (1.0 + AUTO_WORSE_MARGIN) * c) | failed))
         ml, mh = _wilson(worse_margin, len(c))
         out[metric] = {
             "reduction_of_mean": float(1.0 - w.mean() / max(c.mean(), 1e-300)), "reduction_of_mean_ci95": [blo, bhi],
@@ -555,7 +557,9 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
     """Run (or resume) the evaluation into ``directory``; returns the summary and its Markdown table.
 
     ``report_only``: solve nothing, rebuild the summary from the rows already on disk (e.g. of a
-    long N = 800 run stopped early; the table then states how many instances each group has).
+    long N = 800 run stopped early; the table then states how many instances each group has, or
+    after a change to the statistics); ``config.json`` keeps the commit and code fingerprint that
+    solved the rows.
     """
     config = config or EvalConfig()
     directory = Path(directory)
@@ -573,7 +577,10 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
         keep = ("seed", "num_knots", "solver", "model", "shard_size")
         if any(old["config"].get(k) != settings["config"].get(k) for k in keep) or old["weights_sha256"] != meta["weights_sha256"]:
             raise ValueError(f"{directory} holds an evaluation with other settings or another model; use a new directory")
-        if old.get("code_sha256") != settings["code_sha256"]:
+        if report_only:  # nothing is solved: the rows keep the provenance of the code that solved them
+            settings.update({k: old.get(k) for k in ("git_commit", "solver_dirty", "code_sha256")},
+                            report_code_sha256=settings["code_sha256"])
+        elif old.get("code_sha256") != settings["code_sha256"]:
             raise ValueError(f"{directory} holds rows solved by other planner_scp code (code_sha256 "
                              f"{old.get('code_sha256')} != {settings['code_sha256']}): resuming would mix the two; "
                              f"delete {directory / 'rows'} or use a new directory")
