@@ -137,6 +137,7 @@ def pushed_waypoints(problem: PlanProblem) -> np.ndarray | None:
             near = inside.copy()
             near[1:] |= inside[:-1]
             near[:-1] |= inside[1:]
+            near[[0, -1]] = False  # the start and the goal stay where they are
             faces = sorted((float(np.abs(pts[inside, i] - plane).sum()), i, plane, side)
                            for i in axes for side, plane in ((-1, inflated.lo[i]), (1, inflated.hi[i]))
                            if lo_k[i] <= plane <= hi_k[i])
