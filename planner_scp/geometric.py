@@ -3,9 +3,9 @@
 Path: the straight line when it clears every box inflated by the safe distance; otherwise the
 shortest path on a grid over the keep-in box (scipy's Dijkstra on the free cells, 26-connected,
 8 on the planar table), shortened by line-of-sight pruning. A second path, :func:`pushed_waypoints`,
-keeps the straight line and pushes its blocked stretch out of each box through one face. Timing: the rest-to-rest cubic
-(minimum-energy) profile along the path's arc length over the problem's horizon; the attitude follows the slerp
-on the same profile. Velocities, rates, forces and moments are the exact derivatives of that
+keeps the straight line and pushes its blocked stretch out of each box through one face. Timing:
+the rest-to-rest cubic (minimum-energy) profile along the path's arc length over the problem's
+horizon; the attitude follows the slerp on the same profile. Velocities, rates, forces and moments are the exact derivatives of that
 motion, so the guess is dynamically consistent (up to the corners of the path).
 """
 
@@ -25,8 +25,8 @@ MAX_CELLS = 400_000
 #: how far beyond the safe distance the pushed path runs (m): a few millimetres, so that rounding
 #: and the 1 cm sampling of :func:`segment_is_free` never put it on the boundary
 PUSH_MARGIN = 0.005
-PUSH_SAMPLES = 400
-PUSH_PASSES = 4
+PUSH_SAMPLES = 400  # points along the straight line that are pushed
+PUSH_PASSES = 4  # rounds over the boxes: a push out of one box may land in another
 
 
 def segment_is_free(a: np.ndarray, b: np.ndarray, boxes: list[Box], clearance: float, step: float = 0.01) -> bool:
