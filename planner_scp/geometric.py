@@ -5,8 +5,9 @@ shortest path on a grid over the keep-in box (scipy's Dijkstra on the free cells
 8 on the planar table), shortened by line-of-sight pruning. A second path, :func:`pushed_waypoints`,
 keeps the straight line and pushes its blocked stretch out of each box through one face. Timing:
 the rest-to-rest cubic (minimum-energy) profile along the path's arc length over the problem's
-horizon; the attitude follows the slerp on the same profile. Velocities, rates, forces and moments are the exact derivatives of that
-motion, so the guess is dynamically consistent (up to the corners of the path).
+horizon; the attitude follows the slerp on the same profile. Velocities, rates, forces and
+moments are the exact derivatives of that motion, so the guess is dynamically consistent (up to
+the corners of the path).
 """
 
 from __future__ import annotations
