@@ -56,6 +56,7 @@ class PlanResult:
     qp_time_s: float = 0.0  # wall time inside OSQP calls
     initial_guess: str = ""
     initial_trajectory: Trajectory | None = None
+    first_qp_start: str = ""  # where ADMM began the first QP: "equality" (the guess's Newton point) or "guess"
     limits: dict[str, float] = field(default_factory=dict)
     robot_radius: float = math.nan
     clearance: float = math.nan
@@ -92,6 +93,7 @@ class PlanResult:
             "solve_time_split_s": {"qp_solver": self.qp_time_s, "python": self.overhead_time_s},
             "initial_guess": self.initial_guess,
             "initial_guess_x": init.x.tolist() if init is not None else [],
+            "first_qp_start": self.first_qp_start,
             "limits": self.limits,
             "robot_radius": self.robot_radius,
             "clearance": self.clearance,

@@ -1,4 +1,5 @@
-"""Equality-constrained start of the first QP (qp.ConvexSubproblem.equality_start, GustoConfig.equality_start)."""
+"""Equality-constrained start of the first QP (qp.ConvexSubproblem.equality_start; GustoConfig.equality_start,
+equality_start_warm)."""
 
 from pathlib import Path
 
@@ -126,3 +127,20 @@ def test_first_qp_from_the_start_needs_fewer_admm_iterations_and_the_plan_the_sa
     assert base.status is PlanStatus.SOLVED and eqs.status is PlanStatus.SOLVED
     assert eqs.cost == pytest.approx(base.cost, rel=1e-3)
     assert np.max(np.abs(eqs.trajectory.x[:, :3] - base.trajectory.x[:, :3])) < 5e-3
+
+
+def test_by_default_warm_starts_begin_at_their_newton_point_and_the_cold_guess_does_not(iss_rotation):
+    """``equality_start_warm`` (default): every guess but the cold straight line; ``equality_start``: all."""
+    from planner_scp.geometric import geometric_guess
+
+    warm = geometric_guess(iss_rotation)
+    default_warm = plan(iss_rotation, initial_guess=warm)
+    default_cold = plan(iss_rotation, initial_guess="cold")
+    off = plan(iss_rotation, GustoConfig(equality_start_warm=False), initial_guess=warm)
+    every = plan(iss_rotation, GustoConfig(equality_start=True), initial_guess="cold")
+    assert [r.first_qp_start for r in (default_warm, default_cold, off, every)] == ["equality", "guess", "guess", "equality"]
+    assert all(r.status is PlanStatus.SOLVED for r in (default_warm, default_cold, off, every))
+    assert default_warm.history[0].qp_iterations < off.history[0].qp_iterations
+    assert default_warm.to_dict()["first_qp_start"] == "equality"
+    flight = plan(iss_rotation, GustoConfig(dual_warm_start=False, dual_restart=False), initial_guess=warm)
+    assert flight.first_qp_start == "guess"  # the Newton point's multipliers are a dual warm start: off with it
