@@ -14,7 +14,10 @@ check and either its step is below ``convergence_tolerance`` or (flat optimum, e
 moments, or QPs that stop at OSQP's iteration cap at large N) its cost changed by less
 than ``cost_tolerance`` relative to the previous accepted iterate while its summed true-dynamics
 defect ``sum_k |psi(x_k,u_k) - x_{k+1}|`` (a bound on what an open-loop rollout drifts) is below
-``dynamics_tolerance``.
+``dynamics_tolerance``. When accepted iterates start alternating between two points (a small step
+that lands back by the iterate before last: QP solutions at OSQP's 1e-4 too inexact to resolve the
+step), OSQP's tolerances are divided by 10, down to ``osqp_eps_min``; outside the paper's
+algorithm, which assumes exact subproblem solutions.
 
 Model-accuracy ratio (GuSTO, Bonalli et al. 2019, eq. 5, on the discrete model)::
 
@@ -92,6 +95,7 @@ class GustoConfig:
     osqp_max_iter: int = 4000  # per QP
     osqp_eps_abs: float = 1e-4
     osqp_eps_rel: float = 1e-4
+    osqp_eps_min: float = 1e-6  # on a 2-cycle of accepted iterates both eps are divided by 10, down to this
     osqp_polish: bool = True  # polishing recovers a high-accuracy solution from a 1e-4 ADMM solve
     osqp_rho: float = 0.1
     osqp_adaptive_rho: bool = True
@@ -113,7 +117,7 @@ class GustoConfig:
             "trust_region_tolerance": 0 <= self.trust_region_tolerance < 1, "cost_tolerance": self.cost_tolerance >= 0,
             "dynamics_tolerance": self.dynamics_tolerance > 0, "convergence_tolerance": self.convergence_tolerance > 0,
             "osqp_max_iter": self.osqp_max_iter >= 1, "osqp_eps_abs": self.osqp_eps_abs >= 0,
-            "osqp_eps_rel": self.osqp_eps_rel >= 0, "osqp_rho": self.osqp_rho > 0, "time_limit_s": self.time_limit_s >= 0,
+            "osqp_eps_rel": self.osqp_eps_rel >= 0, "osqp_eps_min": self.osqp_eps_min >= 0, "osqp_rho": self.osqp_rho > 0, "time_limit_s": self.time_limit_s >= 0,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -235,6 +239,8 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     g_ref, _ = _keepout_violation(problem, x_ref[:, R])
     cost_ref = math.nan
     report = last_report = None
+    x_before = None  # the accepted iterate before x_ref: a 2-cycle returns to it
+    eps = (cfg.osqp_eps_abs, cfg.osqp_eps_rel)
     for it in range(1, cfg.max_iterations + 1):
         if should_stop is not None and should_stop():
             status, message = PlanStatus.CANCELLED, "cancelled"
@@ -275,6 +281,10 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                 omega_used = omega
                 omega = cfg.penalty_init if g_bar <= cfg.constraint_tolerance else cfg.gamma_fail * omega
                 cost_change = abs(cost - cost_ref) if accepted_any else math.inf
+                if x_before is not None and _is_two_cycle(x, x_ref, x_before, xs, step) and max(eps) > cfg.osqp_eps_min:
+                    eps = tuple(max(e / 10.0, min(e, cfg.osqp_eps_min)) for e in eps)
+                    qp.set_tolerance(*eps)
+                x_before = x_ref
                 x_ref, u_ref, g_ref, cost_ref = x, u, g_bar, cost
                 lin = _linearize(problem, x, u, discrete)
                 accepted_any = True
@@ -321,6 +331,25 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     res.qp_time_s = qp_time
     res.solve_time_s = time.perf_counter() - t_start
     return res
+
+
+#: a 2-cycle: an accepted step under TWO_CYCLE_STEP (scaled max-norm) that lands within TWO_CYCLE_RETURN of it
+#: from the iterate before last
+TWO_CYCLE_STEP = 0.05
+TWO_CYCLE_RETURN = 0.2
+
+
+def _is_two_cycle(x: np.ndarray, x_ref: np.ndarray, x_before: np.ndarray, xs: np.ndarray, step: float) -> bool:
+    """Accepted iterates alternating between two points: QP solutions too inexact to resolve the step.
+
+    Seen with OSQP at eps 1e-4 (test ISS Obs_2 #65 with the equality start: steps of 0.002 back and
+    forth, until the SCP iteration cap, where eps 1e-5 converges in 4 iterations); the remedy is a
+    tighter QP tolerance, not a smaller trust region (the steps are already accepted).
+    """
+    if step > TWO_CYCLE_STEP:
+        return False
+    back = float(np.max(np.abs((x - x_before) / xs)))
+    return back <= TWO_CYCLE_RETURN * step
 
 
 def unit_quaternions(x: np.ndarray) -> np.ndarray:

@@ -471,6 +471,10 @@ class ConvexSubproblem:
         self.solver.update(q=self.q, l=self.l, u=self.u)
         self.osqp_time_s += time.perf_counter() - t0
 
+    def set_tolerance(self, eps_abs: float, eps_rel: float) -> None:
+        """OSQP's termination tolerances for the next solves (the factorisation is kept)."""
+        self.solver.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
+
     def warm_start_from(self, x: np.ndarray, u: np.ndarray, estimate_duals: bool = True,
                         equality_start: bool = False) -> bool:
         """Warm start the first QP of a plan from a physical trajectory; True if the equality start was used.

@@ -1,0 +1,30 @@
+"""GuSTO's guard against 2-cycles of inexact QP solutions (gusto._is_two_cycle, GustoConfig.osqp_eps_min)."""
+
+import numpy as np
+
+from planner_scp.geometric import pushed_guess
+from planner_scp.gusto import GustoConfig, _is_two_cycle, plan
+from planner_scp.learning.sampler import sample_problem
+from planner_scp.result import PlanStatus
+
+
+def test_two_cycle_is_a_small_step_back_to_the_iterate_before_last():
+    xs = np.ones(3)
+    a, b = np.zeros((4, 3)), np.full((4, 3), 0.002)
+    assert _is_two_cycle(a + 1e-5, b, a, xs, step=0.002)  # back where it was two iterations ago
+    assert not _is_two_cycle(2 * b, b, a, xs, step=0.002)  # still moving on
+    assert not _is_two_cycle(a, np.full((4, 3), 0.5), a, xs, step=0.5)  # a large step is not a tolerance problem
+
+
+def test_a_plan_that_cycles_at_eps_1e4_converges_once_the_tolerance_tightens():
+    """Validation ISS Long #12 (seed 2000, N = 40) from the pushed path: at OSQP eps 1e-4 the accepted
+    iterates alternate until the SCP cap; dividing eps by 10 on the cycle converges in a few iterations."""
+    problem = sample_problem("iss", "Long", 2000, 12, 40).problem
+    guess = pushed_guess(problem)
+    assert guess is not None
+    never = plan(problem, GustoConfig(osqp_eps_min=1e-4), initial_guess=guess)  # eps_min = eps: no tightening
+    guarded = plan(problem, GustoConfig(), initial_guess=guess)
+    assert never.status is PlanStatus.MAX_ITERATIONS and never.scp_iterations == 20
+    assert guarded.status is PlanStatus.SOLVED and guarded.scp_iterations < 10
+    assert guarded.qp_iterations < never.qp_iterations
+    assert guarded.cost <= never.cost * (1 + 1e-3)
