@@ -15,8 +15,7 @@ planner_scp:
     convergence_tolerance: 1.0e-3 # accepted SCP step (scaled max-norm) that counts as converged
     dual_warm_start: true         # first QP: multipliers estimated from the guess (false: zero, as flown)
     dual_restart: true            # re-estimate them after each accepted SCP step
-    equality_start: false         # first QP from any guess, cold too, at its equality-constrained Newton point
-    equality_start_warm: true     # ...from a warm start (any guess but the cold straight line)
+    equality_start: false         # experimental: first QP from the guess's equality-constrained Newton point
     # discretisation and horizon
     num_knots: 100                # N intervals; 0 = ceil(horizon / time_step_s)
     time_step_s: 0.2              # used when num_knots is 0

@@ -36,15 +36,11 @@ the next linearisation when the candidate is accepted.
 
 The first QP is warm-started with the guess and, by default (``dual_warm_start``), with the
 multipliers that make the guess closest to stationary (:meth:`ConvexSubproblem.estimate_duals`),
-or from the guess's equality-constrained Newton point (:meth:`ConvexSubproblem.equality_start`:
-the least-effort trajectory that obeys the guess's linearised dynamics, with its KKT
-multipliers): by default (``equality_start_warm``) from every warm start, i.e. any guess but the
-cold straight line; with ``equality_start`` from the cold guess too. The split is measured
-(``bench/README.md``, "Equality-constrained start"): from warm starts the Newton point cut
-``auto``'s mean QP iterations on all twelve N = 40 test sets and, pooled, at the flight's N = 800;
-from the cold straight line it helps on the sampler's N = 40 sets but makes 11-25 % of the harder
-sets' plans more than 5 % dearer and doubles the N = 800 plans on four of six sets, so the cold
-guess keeps the estimated multipliers;
+or, with ``equality_start`` (off by default, experimental), from the guess's equality-constrained
+Newton point (:meth:`ConvexSubproblem.equality_start`: the least-effort trajectory that obeys the
+guess's linearised dynamics, with its KKT multipliers), for every guess alike (from warm starts
+only it would credit the guess with what the ADMM start does: ``bench/README.md``, "Equality start
+from warm starts only");
 after an accepted step (``dual_restart``) the new QP restarts from the last solution with its
 multipliers re-estimated for the new linearisation, not the previous QP's (after a rejection only
 bounds and costs change and OSQP keeps its iterate). The flight code started the first QP from
@@ -101,8 +97,7 @@ class GustoConfig:
     osqp_adaptive_rho: bool = True
     dual_warm_start: bool = True  # first QP: multipliers estimated from the guess (qp.estimate_duals), else zero
     dual_restart: bool = True  # after an accepted step: multipliers re-estimated for the new linearisation
-    equality_start: bool = False  # first QP from any guess, cold too: ADMM from its Newton point (qp.equality_start)
-    equality_start_warm: bool = True  # ...from a warm start (any guess but the cold straight line)
+    equality_start: bool = False  # first QP: ADMM from the guess's equality-constrained Newton point (qp.equality_start)
     scale_variables: bool = True  # solve the QP in scaled, start-relative coordinates
     time_limit_s: float = 0.0  # wall-clock budget for the whole plan (0: none)
     check_feasibility: bool = True
@@ -117,7 +112,8 @@ class GustoConfig:
             "trust_region_tolerance": 0 <= self.trust_region_tolerance < 1, "cost_tolerance": self.cost_tolerance >= 0,
             "dynamics_tolerance": self.dynamics_tolerance > 0, "convergence_tolerance": self.convergence_tolerance > 0,
             "osqp_max_iter": self.osqp_max_iter >= 1, "osqp_eps_abs": self.osqp_eps_abs >= 0,
-            "osqp_eps_rel": self.osqp_eps_rel >= 0, "osqp_eps_min": self.osqp_eps_min >= 0, "osqp_rho": self.osqp_rho > 0, "time_limit_s": self.time_limit_s >= 0,
+            "osqp_eps_rel": self.osqp_eps_rel >= 0, "osqp_eps_min": self.osqp_eps_min >= 0, "osqp_rho": self.osqp_rho > 0,
+            "time_limit_s": self.time_limit_s >= 0,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -209,16 +205,6 @@ def plan(problem: PlanProblem, config: GustoConfig | None = None, initial_guess:
     return _gusto(problem, cfg, guess, base, callback, should_stop, t_start)
 
 
-def is_cold_kind(guess_kind: str) -> bool:
-    """The cold straight line, picked directly or by ``auto``."""
-    return guess_kind in ("cold", "auto:cold")
-
-
-def uses_equality_start(cfg: GustoConfig, guess_kind: str) -> bool:
-    """Whether the first QP from a guess of this kind starts at the guess's Newton point."""
-    return cfg.equality_start or (cfg.equality_start_warm and not is_cold_kind(guess_kind))
-
-
 def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanResult,
            callback, should_stop, t_start: float) -> PlanResult:
     x_ref = guess.x.copy()
@@ -227,8 +213,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     delta, omega = cfg.trust_region_init, cfg.penalty_init
     lin = _linearize(problem, x_ref, u_ref)
     qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables)
-    used = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start,
-                              equality_start=uses_equality_start(cfg, res.initial_guess))
+    used = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=cfg.equality_start)
     res.first_qp_start = "equality" if used else "guess"
     qp_time = qp.osqp_time_s
     qp.osqp_time_s = 0.0

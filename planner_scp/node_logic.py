@@ -154,11 +154,7 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
     ParamSpec("dual_restart", True, "bool",
               "after an accepted SCP step: multipliers re-estimated for the new linearisation"),
     ParamSpec("equality_start", False, "bool",
-              "first QP from any guess, cold too, starts ADMM at the guess's equality-constrained Newton point "
-              "(needs dual_warm_start)"),
-    ParamSpec("equality_start_warm", True, "bool",
-              "first QP from a warm start (any guess but the cold straight line) starts ADMM at its Newton point "
-              "(needs dual_warm_start)"),
+              "experimental: first QP starts ADMM from the guess's equality-constrained Newton point (needs dual_warm_start)"),
     ParamSpec("num_knots", 100, "int", "N, the number of time intervals; 0 = ceil(horizon / time_step_s)",
               _int_in(MIN_KNOTS, MAX_KNOTS, allow=(0,))),
     ParamSpec("time_step_s", 0.2, "double", "time step used when num_knots is 0, s", _float_in(0.0, 10.0, lo_open=True)),
@@ -247,7 +243,6 @@ class PlannerSettings:
             "dual_warm_start": self.values["dual_warm_start"],
             "dual_restart": self.values["dual_restart"],
             "equality_start": self.values["equality_start"],
-            "equality_start_warm": self.values["equality_start_warm"],
             "time_limit_s": self.values["max_time"],
         })
 

@@ -1,5 +1,4 @@
-"""Equality-constrained start of the first QP (qp.ConvexSubproblem.equality_start; GustoConfig.equality_start,
-equality_start_warm)."""
+"""Equality-constrained start of the first QP (qp.ConvexSubproblem.equality_start, GustoConfig.equality_start)."""
 
 from pathlib import Path
 
@@ -129,18 +128,17 @@ def test_first_qp_from_the_start_needs_fewer_admm_iterations_and_the_plan_the_sa
     assert np.max(np.abs(eqs.trajectory.x[:, :3] - base.trajectory.x[:, :3])) < 5e-3
 
 
-def test_by_default_warm_starts_begin_at_their_newton_point_and_the_cold_guess_does_not(iss_rotation):
-    """``equality_start_warm`` (default): every guess but the cold straight line; ``equality_start``: all."""
+def test_the_plan_records_where_the_first_qp_started_and_every_guess_is_treated_alike(iss_rotation):
+    """``equality_start`` applies to the cold and the warm guesses alike; PlanResult.first_qp_start says which start ran."""
     from planner_scp.geometric import geometric_guess
 
     warm = geometric_guess(iss_rotation)
-    default_warm = plan(iss_rotation, initial_guess=warm)
-    default_cold = plan(iss_rotation, initial_guess="cold")
-    off = plan(iss_rotation, GustoConfig(equality_start_warm=False), initial_guess=warm)
-    every = plan(iss_rotation, GustoConfig(equality_start=True), initial_guess="cold")
-    assert [r.first_qp_start for r in (default_warm, default_cold, off, every)] == ["equality", "guess", "guess", "equality"]
-    assert all(r.status is PlanStatus.SOLVED for r in (default_warm, default_cold, off, every))
-    assert default_warm.history[0].qp_iterations < off.history[0].qp_iterations
-    assert default_warm.to_dict()["first_qp_start"] == "equality"
-    flight = plan(iss_rotation, GustoConfig(dual_warm_start=False, dual_restart=False), initial_guess=warm)
+    runs = {(eq, kind): plan(iss_rotation, GustoConfig(equality_start=eq), initial_guess=warm if kind == "warm" else "cold")
+            for eq in (False, True) for kind in ("cold", "warm")}
+    assert {key: r.first_qp_start for key, r in runs.items()} == {
+        (False, "cold"): "guess", (False, "warm"): "guess", (True, "cold"): "equality", (True, "warm"): "equality"}
+    assert all(r.status is PlanStatus.SOLVED for r in runs.values())
+    assert runs[(True, "warm")].history[0].qp_iterations < runs[(False, "warm")].history[0].qp_iterations
+    assert runs[(True, "warm")].to_dict()["first_qp_start"] == "equality"
+    flight = plan(iss_rotation, GustoConfig(equality_start=True, dual_warm_start=False, dual_restart=False), initial_guess=warm)
     assert flight.first_qp_start == "guess"  # the Newton point's multipliers are a dual warm start: off with it

@@ -75,8 +75,7 @@ def test_settings_snapshot_and_gusto_config():
     assert not flight.dual_warm_start and not flight.dual_restart
     with pytest.raises(ProblemError, match="dual_warm_start must be a bool"):
         nl.PlannerSettings.from_parameters({"dual_warm_start": 1})
-    assert not cfg.equality_start and cfg.equality_start_warm  # from warm starts only, by default
-    assert not nl.PlannerSettings.from_parameters({"equality_start_warm": False}).gusto_config().equality_start_warm
+    assert not cfg.equality_start  # experimental, off by default
     assert nl.PlannerSettings.from_parameters({"equality_start": True}).gusto_config().equality_start
     with pytest.raises(ProblemError, match="equality_start must be a bool"):
         nl.PlannerSettings.from_parameters({"equality_start": "yes"})
