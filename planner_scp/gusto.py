@@ -266,7 +266,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                 omega_used = omega
                 omega = cfg.penalty_init if g_bar <= cfg.constraint_tolerance else cfg.gamma_fail * omega
                 cost_change = abs(cost - cost_ref) if accepted_any else math.inf
-                if x_before is not None and _is_two_cycle(x, x_ref, x_before, xs, step) and max(eps) > cfg.osqp_eps_min:
+                if x_before is not None and _is_two_cycle(x, x_before, xs, step) and max(eps) > cfg.osqp_eps_min:
                     eps = tuple(max(e / 10.0, min(e, cfg.osqp_eps_min)) for e in eps)
                     qp.set_tolerance(*eps)
                 x_before = x_ref
@@ -318,18 +318,20 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     return res
 
 
-#: a 2-cycle: an accepted step under TWO_CYCLE_STEP (scaled max-norm) that lands within TWO_CYCLE_RETURN of it
-#: from the iterate before last
+#: a 2-cycle: an accepted step under TWO_CYCLE_STEP (scaled max-norm) that lands within TWO_CYCLE_RETURN
+#: times its length of the iterate before last
 TWO_CYCLE_STEP = 0.05
 TWO_CYCLE_RETURN = 0.2
 
 
-def _is_two_cycle(x: np.ndarray, x_ref: np.ndarray, x_before: np.ndarray, xs: np.ndarray, step: float) -> bool:
+def _is_two_cycle(x: np.ndarray, x_before: np.ndarray, xs: np.ndarray, step: float) -> bool:
     """Accepted iterates alternating between two points: QP solutions too inexact to resolve the step.
 
-    Seen with OSQP at eps 1e-4 (test ISS Obs_2 #65 with the equality start: steps of 0.002 back and
-    forth, until the SCP iteration cap, where eps 1e-5 converges in 4 iterations); the remedy is a
-    tighter QP tolerance, not a smaller trust region (the steps are already accepted).
+    ``x`` is the new accepted iterate, ``step`` its distance from the last one, ``x_before`` the one
+    before that, ``xs`` the state scale. Seen with OSQP at eps 1e-4 (validation ISS Long #12 from the
+    pushed path, ``test_two_cycle``: small steps back and forth until the SCP iteration cap, where
+    tighter QPs converge in 7 iterations); the remedy is a tighter QP tolerance, not a smaller trust
+    region (the steps are accepted ones).
     """
     if step > TWO_CYCLE_STEP:
         return False

@@ -10,10 +10,10 @@ from planner_scp.result import PlanStatus
 
 def test_two_cycle_is_a_small_step_back_to_the_iterate_before_last():
     xs = np.ones(3)
-    a, b = np.zeros((4, 3)), np.full((4, 3), 0.002)
-    assert _is_two_cycle(a + 1e-5, b, a, xs, step=0.002)  # back where it was two iterations ago
-    assert not _is_two_cycle(2 * b, b, a, xs, step=0.002)  # still moving on
-    assert not _is_two_cycle(a, np.full((4, 3), 0.5), a, xs, step=0.5)  # a large step is not a tolerance problem
+    a, b = np.zeros((4, 3)), np.full((4, 3), 0.002)  # the iterate before last, the last one
+    assert _is_two_cycle(a + 1e-5, a, xs, step=0.002)  # from b back where it was two iterations ago
+    assert not _is_two_cycle(2 * b, a, xs, step=0.002)  # still moving on
+    assert not _is_two_cycle(a, a, xs, step=0.5)  # a large step is not a tolerance problem
 
 
 def test_a_plan_that_cycles_at_eps_1e4_converges_once_the_tolerance_tightens():
