@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from planner_scp.gusto import GustoConfig, plan
+from planner_scp.learning.evaluate import AUTO_WORSE_MARGIN
 from planner_scp.learning.sampler import CATEGORIES, sample_problem
 from planner_scp.learning.warm_start import provider
 
@@ -61,7 +62,7 @@ def main() -> None:
             row[g] = {"paired": len(both), "solved_off": sum(off["solved"] for off, _ in pairs),
                       "solved_on": sum(on["solved"] for _, on in pairs), "qp_off": off_qp, "qp_on": on_qp,
                       "change": 1.0 - on_qp / off_qp if both else float("nan"),
-                      "share_worse_5pct": (sum(1 for off, on in both if on["qp"] > 1.05 * off["qp"]) / len(both)
+                      "share_worse_5pct": (sum(1 for off, on in both if on["qp"] > (1 + AUTO_WORSE_MARGIN) * off["qp"]) / len(both)
                                            if both else float("nan")),
                       "time_off_s": float(np.mean([off["time_s"] for off, _ in both])) if both else float("nan"),
                       "time_on_s": float(np.mean([on["time_s"] for _, on in both])) if both else float("nan")}
