@@ -26,34 +26,41 @@ F, M = slice(0, 3), slice(3, 6)
 def _omega_matrix(w: np.ndarray) -> np.ndarray:
     """Omega(w) (..., 4, 4) with ``q (x) (w, 0) = Omega(w) q``."""
     wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
-    z = np.zeros_like(wx)
-    return np.stack([
-        np.stack([z, wz, -wy, wx], -1),
-        np.stack([-wz, z, wx, wy], -1),
-        np.stack([wy, -wx, z, wz], -1),
-        np.stack([-wx, -wy, -wz, z], -1),
-    ], -2)
+    out = np.zeros(w.shape[:-1] + (4, 4))
+    out[..., 0, 1], out[..., 0, 2], out[..., 0, 3] = wz, -wy, wx
+    out[..., 1, 0], out[..., 1, 2], out[..., 1, 3] = -wz, wx, wy
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 3] = wy, -wx, wz
+    out[..., 3, 0], out[..., 3, 1], out[..., 3, 2] = -wx, -wy, -wz
+    return out
 
 
 def _xi_matrix(q: np.ndarray) -> np.ndarray:
     """Xi(q) (..., 4, 3) with ``q (x) (w, 0) = Xi(q) w``."""
     qx, qy, qz, qw = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([
-        np.stack([qw, -qz, qy], -1),
-        np.stack([qz, qw, -qx], -1),
-        np.stack([-qy, qx, qw], -1),
-        np.stack([-qx, -qy, -qz], -1),
-    ], -2)
+    out = np.empty(q.shape[:-1] + (4, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = qw, -qz, qy
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = qz, qw, -qx
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = -qy, qx, qw
+    out[..., 3, 0], out[..., 3, 1], out[..., 3, 2] = -qx, -qy, -qz
+    return out
 
 
 def _skew(a: np.ndarray) -> np.ndarray:
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    z = np.zeros_like(ax)
-    return np.stack([
-        np.stack([z, -az, ay], -1),
-        np.stack([az, z, -ax], -1),
-        np.stack([-ay, ax, z], -1),
-    ], -2)
+    out = np.zeros(a.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -az, ay
+    out[..., 1, 0], out[..., 1, 2] = az, -ax
+    out[..., 2, 0], out[..., 2, 1] = -ay, ax
+    return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (np.cross without its axis bookkeeping, which dominates at these sizes)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def continuous(x: np.ndarray, u: np.ndarray, robot: RobotModel) -> np.ndarray:
@@ -61,31 +68,43 @@ def continuous(x: np.ndarray, u: np.ndarray, robot: RobotModel) -> np.ndarray:
     x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
     J = robot.inertia
     w = x[..., W]
+    wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
+    qx, qy, qz, qw = x[..., 6], x[..., 7], x[..., 8], x[..., 9]
     out = np.empty(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]) + (NX,))
     out[..., R] = x[..., V]
     out[..., V] = u[..., F] / robot.mass
-    out[..., Q] = 0.5 * np.einsum("...ij,...j->...i", _omega_matrix(w), x[..., Q])
-    out[..., W] = (u[..., M] - np.cross(w, J * w)) / J
+    out[..., 6] = 0.5 * (wz * qy - wy * qz + wx * qw)  # 1/2 Omega(w) q, written out
+    out[..., 7] = 0.5 * (wx * qz - wz * qx + wy * qw)
+    out[..., 8] = 0.5 * (wy * qx - wx * qy + wz * qw)
+    out[..., 9] = -0.5 * (wx * qx + wy * qy + wz * qz)
+    out[..., W] = (u[..., M] - _cross(w, J * w)) / J
     return out
 
 
 def continuous_jacobians(x: np.ndarray, u: np.ndarray, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     """(df/dx (..., 13, 13), df/du (..., 13, 6))."""
-    x = np.asarray(x, dtype=float)
-    shape = x.shape[:-1]
+    A = _state_jacobian(np.asarray(x, dtype=float), robot)
+    return A, np.broadcast_to(_control_jacobian(robot), A.shape[:-2] + (NX, NU)).copy()
+
+
+def _state_jacobian(x: np.ndarray, robot: RobotModel) -> np.ndarray:
     J = robot.inertia
     w = x[..., W]
-    A = np.zeros(shape + (NX, NX))
-    B = np.zeros(shape + (NX, NU))
-    eye3 = np.eye(3)
-    A[..., R, V] = eye3
+    A = np.zeros(x.shape[:-1] + (NX, NX))
+    A[..., R, V] = np.eye(3)
     A[..., Q, Q] = 0.5 * _omega_matrix(w)
     A[..., Q, W] = 0.5 * _xi_matrix(x[..., Q])
     # d/dw of -(w x Jw) = -(skew(w) J - skew(J w))
     A[..., W, W] = -(_skew(w) * J[None, :] - _skew(J * w)) / J[:, None]
-    B[..., V, F] = eye3 / robot.mass
-    B[..., W, M] = np.diag(1.0 / J)
-    return A, B
+    return A
+
+
+def _control_jacobian(robot: RobotModel) -> np.ndarray:
+    """df/du: constant (forces in the world frame, moments in the body frame)."""
+    B = np.zeros((NX, NU))
+    B[V, F] = np.eye(3) / robot.mass
+    B[W, M] = np.diag(1.0 / robot.inertia)
+    return B
 
 
 def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, robot: RobotModel) -> np.ndarray:
@@ -106,26 +125,27 @@ def discretize(x: np.ndarray, u: np.ndarray, dt: float, robot: RobotModel
     x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
     eye = np.eye(NX)
     h = dt
+    B = _control_jacobian(robot)
     k1 = continuous(x, u, robot)
-    A1, B1 = continuous_jacobians(x, u, robot)
+    A1 = _state_jacobian(x, robot)
     x2 = x + 0.5 * h * k1
     k2 = continuous(x2, u, robot)
-    A2, B2 = continuous_jacobians(x2, u, robot)
+    A2 = _state_jacobian(x2, robot)
     dk2x = A2 @ (eye + 0.5 * h * A1)
-    dk2u = A2 @ (0.5 * h * B1) + B2
+    dk2u = A2 @ (0.5 * h * B) + B
     x3 = x + 0.5 * h * k2
     k3 = continuous(x3, u, robot)
-    A3, B3 = continuous_jacobians(x3, u, robot)
+    A3 = _state_jacobian(x3, robot)
     dk3x = A3 @ (eye + 0.5 * h * dk2x)
-    dk3u = A3 @ (0.5 * h * dk2u) + B3
+    dk3u = A3 @ (0.5 * h * dk2u) + B
     x4 = x + h * k3
     k4 = continuous(x4, u, robot)
-    A4, B4 = continuous_jacobians(x4, u, robot)
+    A4 = _state_jacobian(x4, robot)
     dk4x = A4 @ (eye + h * dk3x)
-    dk4u = A4 @ (h * dk3u) + B4
+    dk4u = A4 @ (h * dk3u) + B
     psi = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     Ad = eye + h / 6.0 * (A1 + 2 * dk2x + 2 * dk3x + dk4x)
-    Bd = h / 6.0 * (B1 + 2 * dk2u + 2 * dk3u + dk4u)
+    Bd = h / 6.0 * (B + 2 * dk2u + 2 * dk3u + dk4u)
     return psi, Ad, Bd
 
 

@@ -89,6 +89,28 @@ def _inscribed_factor(directions: np.ndarray, samples: int = 20000) -> float:
 BALL_DIRECTIONS = _fibonacci_sphere(26)
 BALL_INSCRIBED = _inscribed_factor(BALL_DIRECTIONS)
 
+def _polytope_vertices(directions: np.ndarray, free_axes: tuple[int, ...] = (0, 1, 2)) -> np.ndarray:
+    """Vertices of ``{p : directions @ p <= 1}`` with the axes not in ``free_axes`` fixed at zero,
+    as points in 3-D: every subset of ``len(free_axes)`` rows that meets in one point inside."""
+    from itertools import combinations
+
+    d = directions[:, list(free_axes)]
+    combos = np.array(list(combinations(range(d.shape[0]), d.shape[1])))
+    systems = d[combos]
+    regular = np.abs(np.linalg.det(systems)) > 1e-9
+    points = np.linalg.solve(systems[regular], np.ones((int(regular.sum()), d.shape[1], 1)))[..., 0]
+    points = points[np.all(points @ d.T <= 1.0 + 1e-9, axis=1)]
+    points = np.unique(np.round(points, 12), axis=0)
+    out = np.zeros((points.shape[0], 3))
+    out[:, list(free_axes)] = points
+    return out
+
+
+#: vertices of the unit goal polytope ``{p : BALL_DIRECTIONS p <= 1}``, and of its cross-section at
+#: zero height (a planar robot, whose terminal height is fixed at the goal's)
+BALL_VERTICES = _polytope_vertices(BALL_DIRECTIONS)
+BALL_VERTICES_PLANAR = _polytope_vertices(BALL_DIRECTIONS, (0, 1))
+
 # structural non-zeros of the discrete Jacobians (see dynamics.discretize)
 _AD_BLOCKS = [(R, R, "diag"), (R, V, "diag"), (V, V, "diag"), (Q, Q, "full"), (Q, W, "full"), (W, W, "full")]
 _BD_BLOCKS = [(R, slice(0, 3), "diag"), (V, slice(0, 3), "diag"), (Q, slice(3, 6), "full"), (W, slice(3, 6), "full")]
@@ -121,6 +143,33 @@ class QPStatus(IntEnum):
     MAX_ITERATIONS = 3
     INFEASIBLE = 4
     ERROR = 5
+
+
+def _kkt_matrix(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: float) -> sp.csc_matrix:
+    """``[[diag(h), A^T], [A, -reg I]]`` in CSC with sorted indices, assembled from ``A``'s CSR and CSC
+    index arrays (what ``sp.bmat`` builds, without its general block bookkeeping: a third of the
+    equality start's time at N = 100)."""
+    m, n = a_held.shape
+    a_csr = a_held.tocsr()
+    a_csr.sort_indices()
+    a_csc = a_csr.tocsc()
+    a_csc.sort_indices()
+    counts = np.concatenate([1 + np.diff(a_csc.indptr), np.diff(a_csr.indptr) + 1])
+    indptr = np.zeros(n + m + 1, dtype=np.int32)
+    np.cumsum(counts, out=indptr[1:])
+    indices = np.empty(indptr[-1], dtype=np.int32)
+    data = np.empty(indptr[-1])
+    head = indptr[:n]  # column j < n: the diagonal entry, then A's column j below it
+    indices[head], data[head] = np.arange(n), hessian_diag
+    col = np.repeat(np.arange(n), np.diff(a_csc.indptr))
+    pos = head[col] + 1 + np.arange(a_csc.nnz) - a_csc.indptr[col]
+    indices[pos], data[pos] = a_csc.indices + n, a_csc.data
+    row = np.repeat(np.arange(m), np.diff(a_csr.indptr))  # column n + i: A's row i, then -reg
+    pos = indptr[n:n + m][row] + np.arange(a_csr.nnz) - a_csr.indptr[row]
+    indices[pos], data[pos] = a_csr.indices, a_csr.data
+    tail = indptr[n + 1:] - 1
+    indices[tail], data[tail] = n + np.arange(m), -regularisation
+    return sp.csc_matrix((data, indices, indptr), shape=(n + m, n + m))
 
 
 def _map_status(status_val: int) -> QPStatus:
@@ -337,6 +386,9 @@ class ConvexSubproblem:
         self.vals[self.blocks["goal_ball"]] = BALL_DIRECTIONS.ravel()
         rb_ = self.row_blocks["goal_ball"]
         self.l[rb_] = -INF
+        #: the goal polytope in scaled coordinates: ``center + radius * {p : BALL_DIRECTIONS p <= 1}``
+        self.goal_center = (pb.goal.position - sc.x_offset[R]) / sc.length
+        self.goal_radius = pb.goal_position_tolerance * BALL_INSCRIBED / sc.length
         self.u[rb_] = (pb.goal_position_tolerance * BALL_INSCRIBED
                        + BALL_DIRECTIONS @ (pb.goal.position - sc.x_offset[R])) / sc.length
         # fixed norm directions; tangent rows start as the first axis (redundant) until linearised
@@ -568,14 +620,13 @@ class ConvexSubproblem:
         if hold_goal:
             held[goal_rows] = True
         y = np.zeros(self.n_rows)
+        hessian = self.P.diagonal() + EQUALITY_START_PROXIMAL  # P is diagonal (the control cost)
         released = False
         for _ in range(6):
             target = np.where(equality | at_lower, lo, np.where(at_upper, hi, az))  # held rows: where z has them
             target[self.slack_rows] = 0.0
             idx = np.flatnonzero(equality | held | at_upper | at_lower)
-            a_eq = a[idx]
-            kkt = sp.bmat([[self.P + EQUALITY_START_PROXIMAL * sp.identity(self.nz), a_eq.T],
-                           [a_eq, -EQUALITY_START_REGULARISATION * sp.identity(idx.size)]], format="csc")
+            kkt = _kkt_matrix(hessian, a[idx], EQUALITY_START_REGULARISATION)
             rhs = np.concatenate([EQUALITY_START_PROXIMAL * z - self.q, target[idx]])
             with warnings.catch_warnings(), np.errstate(all="ignore"):
                 warnings.simplefilter("ignore", spla.MatrixRankWarning)
@@ -624,16 +675,39 @@ class ConvexSubproblem:
         negligible), normally at a vertex, where three rows, or two and a fixed height, are tight.
         None if the pull is zero (the goal is where the cost wants to end) or the programme fails.
         """
-        from scipy.optimize import linprog
-
         if not np.any(pull):
             return None
         bound = self.u[self.row_blocks["goal_ball"]]
-        box = [(lo_, hi_) for lo_, hi_ in zip(np.maximum(lower, -1e9), np.minimum(upper, 1e9), strict=True)]
-        lp = linprog(-pull, A_ub=BALL_DIRECTIONS, b_ub=bound, bounds=box, method="highs")
-        if lp.status != 0:
+        lower, upper = np.maximum(lower, -1e9), np.minimum(upper, 1e9)
+        x = self._goal_polytope_vertex(pull, lower, upper)
+        if x is None:  # a bound cuts the polytope (a goal by the keep-in wall): the linear programme
+            from scipy.optimize import linprog
+
+            box = list(zip(lower, upper, strict=True))
+            lp = linprog(-pull, A_ub=BALL_DIRECTIONS, b_ub=bound, bounds=box, method="highs")
+            if lp.status != 0:
+                return None
+            x = lp.x
+        return BALL_DIRECTIONS @ x >= bound - 1e-9 * (1.0 + np.abs(bound))
+
+    def _goal_polytope_vertex(self, pull: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
+        """The goal polytope's vertex furthest along ``pull`` where no bound cuts the polytope (the
+        usual case: the programme's optimum is then a vertex of the polytope itself, or of its
+        cross-section at the goal's height for a planar robot), else None."""
+        center, radius = self.goal_center, self.goal_radius
+        fixed = upper - lower <= 1e-12 * (1.0 + np.abs(lower))
+        if not fixed.any():
+            vertices = BALL_VERTICES
+        elif np.array_equal(fixed, [False, False, True]) and abs(lower[2] - center[2]) <= 1e-9 * (1.0 + abs(center[2])):
+            vertices = BALL_VERTICES_PLANAR
+        else:
             return None
-        return BALL_DIRECTIONS @ lp.x >= bound - 1e-9 * (1.0 + np.abs(bound))
+        points = center + radius * vertices
+        tol = 1e-9 * (1.0 + np.abs(center))
+        free = ~fixed
+        if np.any(points[:, free] < lower[free] - tol[free]) or np.any(points[:, free] > upper[free] + tol[free]):
+            return None
+        return points[int(np.argmax(points @ pull))]
 
     def estimate_duals(self, z: np.ndarray, passes: int = 3) -> np.ndarray:
         """Multipliers that make a primal point ``z`` (scaled) as close to KKT-stationary as possible.
