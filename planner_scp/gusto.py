@@ -31,8 +31,8 @@ rest in scaled units. The keep-out term counts only where the truth is *worse* t
 linearisation of :mod:`planner_scp.collision` under-estimates the signed distance everywhere,
 so a candidate that turns out clearer of an obstacle than predicted is not an inaccurate
 model (rejecting it would shrink the trust region for nothing); for box keep-outs the term is
-zero and ``rho`` is the dynamics model error, the quantity the flight code measured. The true map and its Jacobians are evaluated once per candidate and reused as
-the next linearisation when the candidate is accepted.
+zero and ``rho`` is the dynamics model error, the quantity the flight code measured. The true map is evaluated once per candidate (for ``rho``); its Jacobians only
+when an accepted candidate becomes the next reference (not for rejected or final candidates).
 
 The first QP is warm-started with the guess and, by default (``dual_warm_start``), with the
 multipliers that make the guess closest to stationary (:meth:`ConvexSubproblem.estimate_duals`),
@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from planner_scp.collision import linearize_keepouts
-from planner_scp.dynamics import Q, R, discretize
+from planner_scp.dynamics import Q, R, discretize, rk4_step
 from planner_scp.feasibility import check
 from planner_scp.guesses import resolve_guess
 from planner_scp.problem import PlanProblem, ProblemError
@@ -253,8 +253,8 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
         g_bar, viol = _keepout_violation(problem, x[1:, R])
         rho = math.nan
         if step <= delta * (1 + cfg.trust_region_tolerance):
-            discrete = discretize(x[:-1], u, problem.dt, problem.robot)
-            rho = _accuracy_ratio(problem, lin, x, u, discrete[0], viol, omega, xs, qp.cost_scale, cost)
+            psi = rk4_step(x[:-1], u, problem.dt, problem.robot)  # the true map (discretize's first output)
+            rho = _accuracy_ratio(problem, lin, x, u, psi, viol, omega, xs, qp.cost_scale, cost)
             if rho > cfg.rho_1:
                 reason, accepted = "accuracy", False
                 delta_used, delta = delta, cfg.beta_fail * delta
@@ -271,10 +271,9 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                     qp.set_tolerance(*eps)
                 x_before = x_ref
                 x_ref, u_ref, g_ref, cost_ref = x, u, g_bar, cost
-                lin = _linearize(problem, x, u, discrete)
                 accepted_any = True
                 _record(callback, res, it, True, reason, rho, delta_used, omega_used, step, g_bar, cost, sol)
-                defect = float(np.sum(np.linalg.norm((discrete[0] - x[1:]) / xs, axis=1)))
+                defect = float(np.sum(np.linalg.norm((psi - x[1:]) / xs, axis=1)))
                 flat = cost_change <= cfg.cost_tolerance * max(cost, 1e-9) and defect <= cfg.dynamics_tolerance
                 small = step <= cfg.convergence_tolerance
                 if g_bar <= cfg.constraint_tolerance and (small or flat):
@@ -295,7 +294,8 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             status, message = PlanStatus.FAILED, (f"penalty weight omega exceeded omega_max = {cfg.penalty_max:g} after "
                                                   f"{it} SCP iterations (keep-out violation {g_ref:.3g} m)")
             break
-        if accepted:
+        if accepted:  # the new reference's Jacobians only now: not for rejected or final candidates
+            lin = _linearize(problem, x_ref, u_ref)
             qp.update(lin, delta, omega, estimate_duals=cfg.dual_restart)
         else:
             qp.update_weights(delta, omega, lin)

@@ -31,6 +31,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from enum import IntEnum
+from types import MappingProxyType
 
 import numpy as np
 import osqp
@@ -135,6 +136,12 @@ AD_PATTERN = _pattern(_AD_BLOCKS)
 BD_PATTERN = _pattern(_BD_BLOCKS)
 
 
+#: sparsity patterns by (N, obstacle count), shared read-only between plans (ConvexSubproblem._build_pattern)
+_PATTERNS: dict[tuple[int, int], dict] = {}
+_PATTERN_CACHE_SIZE = 16
+_PATTERN_FIELDS = ("blocks", "row_blocks", "n_rows", "coo_rows", "coo_cols", "perm", "csc_indices", "csc_indptr")
+
+
 class QPStatus(IntEnum):
     """Outcome of one subproblem solve, mapped from OSQP's status."""
 
@@ -170,6 +177,80 @@ def _kkt_matrix(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation:
     tail = indptr[n + 1:] - 1
     indices[tail], data[tail] = n + np.arange(m), -regularisation
     return sp.csc_matrix((data, indices, indptr), shape=(n + m, n + m))
+
+
+#: a held-row set that differs from the factorised one in more rows than this is factorised afresh
+#: (each differing row costs one pair of triangular solves; a factorisation costs about 20 at N = 100)
+KKT_BORDER_MAX = 24
+
+
+class _HeldRowKKT:
+    """KKT systems ``[[diag(h), A_S^T], [A_S, -reg I]]`` of the equality start over changing sets
+    ``S`` of held rows, from one sparse factorisation.
+
+    The equality start solves such a system for up to six row sets that differ in a few rows (the
+    terminal pose released, wrong-sign rows dropped). The first set's matrix is factorised; a later
+    set is that matrix bordered by the rows it adds and, for each row it drops, by a unit column
+    that frees the row's equation and a unit row that pins its multiplier at zero (exactly the
+    smaller system), solved through the dense Schur complement of the border and one step of
+    iterative refinement (the proximal weight 1e-6 makes these systems ill-conditioned). Measured:
+    the factorisation was two thirds of the start's time at N = 100 (``bench/README.md``).
+    """
+
+    def __init__(self, hessian: np.ndarray, a: sp.csr_matrix, regularisation: float) -> None:
+        self.hessian, self.a, self.reg = hessian, a, regularisation
+        self.n = a.shape[1]
+        self.base: np.ndarray | None = None
+
+    def _factorise(self, rows: np.ndarray) -> None:
+        self.base = rows
+        self.matrix = _kkt_matrix(self.hessian, self.a[rows], self.reg)
+        self.lu = spla.splu(self.matrix)
+        self.position = np.full(self.a.shape[0], -1)
+        self.position[rows] = np.arange(rows.size)
+
+    def solve(self, rows: np.ndarray, r_primal: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Primal point and multipliers (one per entry of the sorted ``rows``) of the system holding
+        ``rows`` at ``target``, primal right-hand side ``r_primal``. Raises RuntimeError or
+        LinAlgError if it is singular."""
+        if self.base is not None:
+            in_base = self.position[rows] >= 0
+            added = rows[~in_base]
+            dropped = np.setdiff1d(self.base, rows, assume_unique=True)
+        if self.base is None or added.size + dropped.size > KKT_BORDER_MAX:
+            self._factorise(rows)
+            added = dropped = rows[:0]
+            in_base = np.ones(rows.size, dtype=bool)
+        n, m0 = self.n, self.base.size
+        r0 = np.zeros(n + m0)
+        r0[:n] = r_primal
+        r0[n + self.position[rows[in_base]]] = target[in_base]
+        if not (added.size or dropped.size):
+            sol = self.lu.solve(r0)
+            return sol[:n], sol[n:]
+        k = added.size + dropped.size
+        border = np.zeros((n + m0, k))
+        border[:n, :added.size] = self.a[added].toarray().T
+        border[n + self.position[dropped], added.size + np.arange(dropped.size)] = 1.0
+        corner = np.zeros(k)
+        corner[:added.size] = -self.reg
+        r_border = np.zeros(k)
+        r_border[:added.size] = target[~in_base]
+        solved_border = self.lu.solve(border)
+        schur = np.diag(corner) - border.T @ solved_border
+
+        def bordered(r_a: np.ndarray, r_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            w0 = self.lu.solve(r_a)
+            v = np.linalg.solve(schur, r_b - border.T @ w0)
+            return w0 - solved_border @ v, v
+
+        w, v = bordered(r0, r_border)
+        dw, dv = bordered(r0 - self.matrix @ w - border @ v, r_border - border.T @ w - corner * v)
+        w, v = w + dw, v + dv
+        y = np.empty(rows.size)
+        y[in_base] = w[n + self.position[rows[in_base]]]
+        y[~in_base] = v[:added.size]
+        return w[:n], y
 
 
 def _map_status(status_val: int) -> QPStatus:
@@ -274,6 +355,25 @@ class ConvexSubproblem:
         return self.off_u + NU * np.asarray(k)[..., None] + np.asarray(j)
 
     def _build_pattern(self) -> None:
+        """The sparsity pattern, shared read-only by every plan with the same N and obstacle count
+        (it depends on nothing else); values and bounds are each plan's own."""
+        key = (self.N, self.n_obs)
+        shared = _PATTERNS.get(key)
+        if shared is None:
+            self._compute_pattern()
+            shared = {name: getattr(self, name) for name in _PATTERN_FIELDS}
+            shared["blocks"], shared["row_blocks"] = MappingProxyType(self.blocks), MappingProxyType(self.row_blocks)
+            for name in ("coo_rows", "coo_cols", "perm", "csc_indices", "csc_indptr"):
+                shared[name].setflags(write=False)
+            while len(_PATTERNS) >= _PATTERN_CACHE_SIZE:
+                _PATTERNS.pop(next(iter(_PATTERNS)))
+            _PATTERNS[key] = shared
+        self.__dict__.update(shared)
+        self.vals = np.zeros(self.coo_rows.size)
+        self.l = np.full(self.n_rows, -INF)
+        self.u = np.full(self.n_rows, INF)
+
+    def _compute_pattern(self) -> None:
         N, n_obs = self.N, self.n_obs
         rows, cols = [], []
         self.blocks: dict[str, slice] = {}  # COO entry ranges
@@ -354,8 +454,6 @@ class ConvexSubproblem:
             raise AssertionError("duplicate entries in the QP pattern")
         self.perm = marker.data.astype(np.int64) - 1
         self.csc_indices, self.csc_indptr = marker.indices.copy(), marker.indptr.copy()
-        self.l = np.full(self.n_rows, -INF)
-        self.u = np.full(self.n_rows, INF)
 
     def _matrix(self) -> sp.csc_matrix:
         return sp.csc_matrix((self.vals[self.perm], self.csc_indices, self.csc_indptr), shape=(self.n_rows, self.nz))
@@ -620,21 +718,25 @@ class ConvexSubproblem:
         if hold_goal:
             held[goal_rows] = True
         y = np.zeros(self.n_rows)
-        hessian = self.P.diagonal() + EQUALITY_START_PROXIMAL  # P is diagonal (the control cost)
+        # P is diagonal (the control cost)
+        system = _HeldRowKKT(self.P.diagonal() + EQUALITY_START_PROXIMAL, a, EQUALITY_START_REGULARISATION)
+        r_primal = EQUALITY_START_PROXIMAL * z - self.q
         released = False
         for _ in range(6):
             target = np.where(equality | at_lower, lo, np.where(at_upper, hi, az))  # held rows: where z has them
             target[self.slack_rows] = 0.0
             idx = np.flatnonzero(equality | held | at_upper | at_lower)
-            kkt = _kkt_matrix(hessian, a[idx], EQUALITY_START_REGULARISATION)
-            rhs = np.concatenate([EQUALITY_START_PROXIMAL * z - self.q, target[idx]])
-            with warnings.catch_warnings(), np.errstate(all="ignore"):
-                warnings.simplefilter("ignore", spla.MatrixRankWarning)
-                sol = spla.spsolve(kkt, rhs)
-            if not np.all(np.isfinite(sol)) or np.max(np.abs(sol[self.nz:])) > EQUALITY_START_MAX_DUAL:
+            try:
+                with warnings.catch_warnings(), np.errstate(all="ignore"):
+                    warnings.simplefilter("ignore", spla.MatrixRankWarning)
+                    x_start, y_held = system.solve(idx, r_primal, target[idx])
+            except (RuntimeError, np.linalg.LinAlgError):
+                return None  # (near-)singular
+            if not (np.all(np.isfinite(x_start)) and np.all(np.isfinite(y_held))) \
+                    or np.max(np.abs(y_held)) > EQUALITY_START_MAX_DUAL:
                 return None
             y[:] = 0.0
-            y[idx] = sol[self.nz:]
+            y[idx] = y_held
             sign_tol = EQUALITY_START_SIGN_TOL * max(1.0, float(np.max(np.abs(y))))
             if not released:  # the terminal pose moves to where the held multipliers pull it
                 released, moved = True, False
@@ -663,7 +765,7 @@ class ConvexSubproblem:
             # the terminal position's multiplier belongs to the goal-ball rows (upper bounds: y >= 0)
             y[ball], _ = nnls(BALL_DIRECTIONS.T, y[goal_rows])
             y[goal_rows] = 0.0
-        return sol[: self.nz], y
+        return x_start, y
 
     def _goal_vertex(self, pull: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
         """Goal-ball rows tight where a terminal position held at the goal would go if released.
