@@ -15,7 +15,8 @@ planner_scp:
     convergence_tolerance: 1.0e-3 # accepted SCP step (scaled max-norm) that counts as converged
     dual_warm_start: true         # first QP: multipliers estimated from the guess (false: zero, as flown)
     dual_restart: true            # re-estimate them after each accepted SCP step
-    equality_start: false         # experimental: first QP from the guess's equality-constrained Newton point
+    equality_start: true          # first QP from the guess's equality-constrained Newton point...
+    equality_start_max_knots: 200 # ...where N <= this (beyond it the start stops paying)
     # discretisation and horizon
     num_knots: 100                # N intervals; 0 = ceil(horizon / time_step_s)
     time_step_s: 0.2              # used when num_knots is 0

@@ -36,11 +36,13 @@ when an accepted candidate becomes the next reference (not for rejected or final
 
 The first QP is warm-started with the guess and, by default (``dual_warm_start``), with the
 multipliers that make the guess closest to stationary (:meth:`ConvexSubproblem.estimate_duals`),
-or, with ``equality_start`` (off by default, experimental), from the guess's equality-constrained
-Newton point (:meth:`ConvexSubproblem.equality_start`: the least-effort trajectory that obeys the
-guess's linearised dynamics, with its KKT multipliers), for every guess alike (from warm starts
-only it would credit the guess with what the ADMM start does: ``bench/README.md``, "Equality start
-from warm starts only");
+or, with ``equality_start`` (the default up to ``equality_start_max_knots`` = 200 knots), from the
+guess's equality-constrained Newton point (:meth:`ConvexSubproblem.equality_start`: the
+least-effort trajectory that obeys the guess's linearised dynamics, with its KKT multipliers), for
+every guess alike (from warm starts only it would credit the guess with what the ADMM start does:
+``bench/README.md``, "Equality start from warm starts only"). Above 200 knots the start stops
+paying (N = 400: cold -4.7 % QP iterations with 17 % of instances worse; N = 800: the cold start's
+later QPs run into OSQP's cap), so there the multipliers are estimated instead;
 after an accepted step (``dual_restart``) the new QP restarts from the last solution with its
 multipliers re-estimated for the new linearisation, not the previous QP's (after a rejection only
 bounds and costs change and OSQP keeps its iterate). The flight code started the first QP from
@@ -97,7 +99,8 @@ class GustoConfig:
     osqp_adaptive_rho: bool = True
     dual_warm_start: bool = True  # first QP: multipliers estimated from the guess (qp.estimate_duals), else zero
     dual_restart: bool = True  # after an accepted step: multipliers re-estimated for the new linearisation
-    equality_start: bool = False  # first QP: ADMM from the guess's equality-constrained Newton point (qp.equality_start)
+    equality_start: bool = True  # first QP: ADMM from the guess's equality-constrained Newton point (qp.equality_start)
+    equality_start_max_knots: int = 200  # ...where N <= this (beyond it the start stops paying: bench/README.md)
     scale_variables: bool = True  # solve the QP in scaled, start-relative coordinates
     time_limit_s: float = 0.0  # wall-clock budget for the whole plan (0: none)
     check_feasibility: bool = True
@@ -111,7 +114,7 @@ class GustoConfig:
             "constraint_tolerance": self.constraint_tolerance > 0,
             "trust_region_tolerance": 0 <= self.trust_region_tolerance < 1, "cost_tolerance": self.cost_tolerance >= 0,
             "dynamics_tolerance": self.dynamics_tolerance > 0, "convergence_tolerance": self.convergence_tolerance > 0,
-            "osqp_max_iter": self.osqp_max_iter >= 1, "osqp_eps_abs": self.osqp_eps_abs >= 0,
+            "osqp_max_iter": self.osqp_max_iter >= 1, "equality_start_max_knots": self.equality_start_max_knots >= 0, "osqp_eps_abs": self.osqp_eps_abs >= 0,
             "osqp_eps_rel": self.osqp_eps_rel >= 0, "osqp_eps_min": self.osqp_eps_min >= 0, "osqp_rho": self.osqp_rho > 0,
             "time_limit_s": self.time_limit_s >= 0,
         }
@@ -213,7 +216,8 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     delta, omega = cfg.trust_region_init, cfg.penalty_init
     lin = _linearize(problem, x_ref, u_ref)
     qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables)
-    used = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=cfg.equality_start)
+    equality = cfg.equality_start and problem.num_knots <= cfg.equality_start_max_knots
+    used = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
     res.first_qp_start = "equality" if used else "guess"
     qp_time = qp.osqp_time_s
     qp.osqp_time_s = 0.0

@@ -153,8 +153,10 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
               "first QP: OSQP multipliers estimated from the initial guess (false: zero, as flown)"),
     ParamSpec("dual_restart", True, "bool",
               "after an accepted SCP step: multipliers re-estimated for the new linearisation"),
-    ParamSpec("equality_start", False, "bool",
-              "experimental: first QP starts ADMM from the guess's equality-constrained Newton point (needs dual_warm_start)"),
+    ParamSpec("equality_start", True, "bool",
+              "first QP starts ADMM from the guess's equality-constrained Newton point (needs dual_warm_start)"),
+    ParamSpec("equality_start_max_knots", 200, "int", "equality_start applies where N is at most this",
+              _int_in(0, 1_000_000)),
     ParamSpec("num_knots", 100, "int", "N, the number of time intervals; 0 = ceil(horizon / time_step_s)",
               _int_in(MIN_KNOTS, MAX_KNOTS, allow=(0,))),
     ParamSpec("time_step_s", 0.2, "double", "time step used when num_knots is 0, s", _float_in(0.0, 10.0, lo_open=True)),
@@ -243,6 +245,7 @@ class PlannerSettings:
             "dual_warm_start": self.values["dual_warm_start"],
             "dual_restart": self.values["dual_restart"],
             "equality_start": self.values["equality_start"],
+            "equality_start_max_knots": self.values["equality_start_max_knots"],
             "time_limit_s": self.values["max_time"],
         })
 

@@ -121,8 +121,8 @@ def test_first_qp_from_the_start_needs_fewer_admm_iterations_and_the_plan_the_sa
         firsts.append(qp.solve().iterations)
     assert firsts[1] < firsts[0]
     assert firsts[1] <= 2 * OSQP_CHECK_INTERVAL  # it starts at the QP's solution: done at its first checks
-    base = plan(problem)
-    eqs = plan(problem, GustoConfig(equality_start=True))
+    base = plan(problem, GustoConfig(equality_start=False))
+    eqs = plan(problem)  # on by default at this N
     assert base.status is PlanStatus.SOLVED and eqs.status is PlanStatus.SOLVED
     assert eqs.cost == pytest.approx(base.cost, rel=1e-3)
     assert np.max(np.abs(eqs.trajectory.x[:, :3] - base.trajectory.x[:, :3])) < 5e-3
@@ -142,3 +142,13 @@ def test_the_plan_records_where_the_first_qp_started_and_every_guess_is_treated_
     assert runs[(True, "warm")].to_dict()["first_qp_start"] == "equality"
     flight = plan(iss_rotation, GustoConfig(equality_start=True, dual_warm_start=False, dual_restart=False), initial_guess=warm)
     assert flight.first_qp_start == "guess"  # the Newton point's multipliers are a dual warm start: off with it
+
+
+def test_the_start_is_the_default_up_to_its_knot_limit_and_estimated_multipliers_beyond(iss_rotation):
+    """Default on where N <= equality_start_max_knots (200); above it the first QP starts from the guess."""
+    assert iss_rotation.num_knots <= GustoConfig().equality_start_max_knots
+    assert plan(iss_rotation).first_qp_start == "equality"
+    limited = GustoConfig(equality_start_max_knots=iss_rotation.num_knots - 1)
+    below = plan(iss_rotation, limited)
+    assert below.first_qp_start == "guess" and below.status is PlanStatus.SOLVED
+    assert plan(iss_rotation, GustoConfig(equality_start_max_knots=iss_rotation.num_knots)).first_qp_start == "equality"

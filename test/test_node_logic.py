@@ -75,10 +75,13 @@ def test_settings_snapshot_and_gusto_config():
     assert not flight.dual_warm_start and not flight.dual_restart
     with pytest.raises(ProblemError, match="dual_warm_start must be a bool"):
         nl.PlannerSettings.from_parameters({"dual_warm_start": 1})
-    assert not cfg.equality_start  # experimental, off by default
-    assert nl.PlannerSettings.from_parameters({"equality_start": True}).gusto_config().equality_start
+    assert cfg.equality_start and cfg.equality_start_max_knots == 200  # the core's defaults
+    off = nl.PlannerSettings.from_parameters({"equality_start": False, "equality_start_max_knots": 50}).gusto_config()
+    assert not off.equality_start and off.equality_start_max_knots == 50
     with pytest.raises(ProblemError, match="equality_start must be a bool"):
         nl.PlannerSettings.from_parameters({"equality_start": "yes"})
+    with pytest.raises(ProblemError, match="equality_start_max_knots"):
+        nl.PlannerSettings.from_parameters({"equality_start_max_knots": -1})
 
 
 @pytest.mark.parametrize(("req", "code", "text"), [
