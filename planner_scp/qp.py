@@ -37,6 +37,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.optimize import linprog, nnls  # at import: the first plan should not pay for loading them
 
 from planner_scp.dynamics import NU, NX, Q, R, V, W
 from planner_scp.problem import PlanProblem
@@ -700,8 +701,6 @@ class ConvexSubproblem:
         """
         if not np.all(np.isfinite(z)):
             return None
-        from scipy.optimize import nnls
-
         a = sp.csr_matrix(self._matrix())
         lo, hi = self.l, self.u
         az = a @ z
@@ -783,8 +782,6 @@ class ConvexSubproblem:
         lower, upper = np.maximum(lower, -1e9), np.minimum(upper, 1e9)
         x = self._goal_polytope_vertex(pull, lower, upper)
         if x is None:  # a bound cuts the polytope (a goal by the keep-in wall): the linear programme
-            from scipy.optimize import linprog
-
             box = list(zip(lower, upper, strict=True))
             lp = linprog(-pull, A_ub=BALL_DIRECTIONS, b_ub=bound, bounds=box, method="highs")
             if lp.status != 0:
