@@ -152,3 +152,63 @@ def test_the_start_is_the_default_up_to_its_knot_limit_and_estimated_multipliers
     below = plan(iss_rotation, limited)
     assert below.first_qp_start == "guess" and below.status is PlanStatus.SOLVED
     assert plan(iss_rotation, GustoConfig(equality_start_max_knots=iss_rotation.num_knots)).first_qp_start == "equality"
+
+
+@pytest.mark.parametrize("name", ["iss_obstacle", "granite_rotation"])
+def test_held_row_sets_from_one_factorisation_solve_what_a_fresh_factorisation_solves(name, request):
+    """_HeldRowKKT: a later row set (some rows dropped, others added) solved through the border of the
+    first set's factorisation gives the solution of that set's own KKT system."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from planner_scp.qp import EQUALITY_START_PROXIMAL, EQUALITY_START_REGULARISATION, _HeldRowKKT, _kkt_matrix
+
+    problem = request.getfixturevalue(name)
+    qp, z = _first_subproblem(problem, cold_guess(problem))
+    a = sp.csr_matrix(qp._matrix())
+    hessian = qp.P.diagonal() + EQUALITY_START_PROXIMAL
+    fixed = np.flatnonzero((qp.u - qp.l) <= 1e-12 * (1.0 + np.abs(qp.l)))
+    goal = qp.row_blocks["bounds"].start + NX * qp.N + np.arange(3)
+    ball = np.arange(qp.row_blocks["goal_ball"].start, qp.row_blocks["goal_ball"].stop)
+    slack = np.arange(qp.slack_rows.start, qp.slack_rows.stop)
+    first = np.union1d(np.union1d(fixed, goal), slack)
+    later = np.union1d(np.setdiff1d(first, np.r_[goal, slack[:4]]), ball[[0, 5, 11]])  # 7 dropped, 3 added
+    rng = np.random.default_rng(0)
+    target = rng.normal(size=a.shape[0]) * 0.1
+    target[fixed] = qp.l[fixed]
+    r_primal = EQUALITY_START_PROXIMAL * z - qp.q
+    system = _HeldRowKKT(hessian, a, EQUALITY_START_REGULARISATION)
+    for rows in (first, later):
+        x, y = system.solve(rows, r_primal, target[rows])
+        direct = spla.spsolve(_kkt_matrix(hessian, a[rows], EQUALITY_START_REGULARISATION),
+                              np.concatenate([r_primal, target[rows]]))
+        assert np.max(np.abs(x - direct[:qp.nz])) <= 1e-9 * max(1.0, np.max(np.abs(direct[:qp.nz])))
+        assert np.max(np.abs(y - direct[qp.nz:])) <= 1e-9 * max(1.0, np.max(np.abs(direct[qp.nz:])))
+    assert system.base is first  # the later set reused the first set's factorisation
+
+
+@pytest.mark.parametrize("name", ["iss_rotation", "granite_rotation"])
+def test_the_goal_vertex_is_the_linear_programmes_optimum(name, request):
+    """The precomputed vertices of the goal polytope give the vertex linprog finds; where a bound cuts the
+    polytope (a goal by the keep-in wall) the linear programme itself runs."""
+    from scipy.optimize import linprog
+
+    problem = request.getfixturevalue(name)
+    qp, _ = _first_subproblem(problem, cold_guess(problem))
+    goal = qp.row_blocks["bounds"].start + NX * qp.N + np.arange(3)
+    lower, upper = qp.l[goal], qp.u[goal]
+    bound = qp.u[qp.row_blocks["goal_ball"]]
+    box = list(zip(np.maximum(lower, -1e9), np.minimum(upper, 1e9), strict=True))
+    rng = np.random.default_rng(1)
+    for pull in rng.normal(size=(200, 3)):
+        lp = linprog(-pull, A_ub=BALL_DIRECTIONS, b_ub=bound, bounds=box, method="highs")
+        expected = BALL_DIRECTIONS @ lp.x >= bound - 1e-9 * (1.0 + np.abs(bound))
+        assert np.array_equal(qp._goal_vertex(pull, lower, upper), expected)
+    assert qp._goal_polytope_vertex(np.ones(3), np.maximum(lower, -1e9), np.minimum(upper, 1e9)) is not None
+    cut = upper.copy()
+    cut[0] = qp.goal_center[0] + 0.5 * qp.goal_radius  # a wall through the polytope
+    assert qp._goal_polytope_vertex(np.ones(3), np.maximum(lower, -1e9), np.minimum(cut, 1e9)) is None
+    tight = qp._goal_vertex(np.array([1.0, 0.2, 0.1]), lower, cut)
+    lp = linprog(-np.array([1.0, 0.2, 0.1]), A_ub=BALL_DIRECTIONS, b_ub=bound,
+                 bounds=list(zip(np.maximum(lower, -1e9), np.minimum(cut, 1e9), strict=True)), method="highs")
+    assert np.array_equal(tight, BALL_DIRECTIONS @ lp.x >= bound - 1e-9 * (1.0 + np.abs(bound)))
