@@ -162,6 +162,23 @@ def test_evaluate_refuses_a_harder_set_outside_the_iss(tmp_path):
                  jobs=1, progress=False)
 
 
+def test_evaluate_refusals_are_one_line_without_traceback_from_the_cli(tmp_path, capsys):
+    """A directory holding another run's rows, or a set that does not exist: exit 2, one line naming the field."""
+    from planner_scp.cli import main
+
+    assert main(["evaluate", "-o", str(tmp_path / "ev"), "--env", "granite", "--category", "Obs_2",
+                 "--per-category", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "invalid input: category:" in err and "Traceback" not in err
+    (tmp_path / "old" / "rows").mkdir(parents=True)
+    (tmp_path / "old" / "rows" / "iss-TransOnly-0.json").write_text("[]")
+    (tmp_path / "old" / "config.json").write_text(json.dumps({"config": {"seed": 7}, "weights_sha256": "x"}))
+    assert main(["evaluate", "-o", str(tmp_path / "old"), "--env", "iss", "--category", "TransOnly",
+                 "--per-category", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "invalid input: output:" in err and "other settings" in err
+
+
 def test_cli_registers_subcommands():
     from planner_scp.cli import build_parser
 

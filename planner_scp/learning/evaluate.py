@@ -57,6 +57,7 @@ from planner_scp.atomic import atomic_open
 from planner_scp.learning.dataset import SLUGS
 from planner_scp.learning.parallel import map_unordered
 from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT
+from planner_scp.problem import ProblemError
 from planner_scp.result import json_safe
 
 METHODS = ("cold", "cold_flight", "warm", "warm_primal", "prior", "fit", "oracle", "auto", "nn_set")
@@ -576,14 +577,15 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
         old = json.loads(cfg_path.read_text())
         keep = ("seed", "num_knots", "solver", "model", "shard_size")
         if any(old["config"].get(k) != settings["config"].get(k) for k in keep) or old["weights_sha256"] != meta["weights_sha256"]:
-            raise ValueError(f"{directory} holds an evaluation with other settings or another model; use a new directory")
+            raise ProblemError("output", f"{directory} holds an evaluation with other settings or another model; "
+                               "use a new directory")
         if report_only:  # nothing is solved: the rows keep the provenance of the code that solved them
             settings.update({k: old.get(k) for k in ("git_commit", "solver_dirty", "code_sha256")},
                             report_code_sha256=settings["code_sha256"])
         elif old.get("code_sha256") != settings["code_sha256"]:
-            raise ValueError(f"{directory} holds rows solved by other planner_scp code (code_sha256 "
-                             f"{old.get('code_sha256')} != {settings['code_sha256']}): resuming would mix the two; "
-                             f"delete {directory / 'rows'} or use a new directory")
+            raise ProblemError("output", f"{directory} holds rows solved by other planner_scp code (code_sha256 "
+                               f"{old.get('code_sha256')} != {settings['code_sha256']}): resuming would mix the two; "
+                               f"delete {directory / 'rows'} or use a new directory")
     _atomic_text(cfg_path, json.dumps(settings, indent=1, sort_keys=True))
     # index-major order: a run stopped early (or --report-only on a partial run) stays balanced across groups
     tasks = [EvalTask(env, cat, s, min(s + config.shard_size, config.per_category))
@@ -591,8 +593,8 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
              for cat in config.categories for env in config.environments
              if cat not in HARD_CATEGORIES or env == HARD_ENVIRONMENT]
     if not tasks:
-        raise ValueError(f"nothing to evaluate: the harder sets {', '.join(HARD_CATEGORIES)} exist in the "
-                         f"{HARD_ENVIRONMENT} environment only")
+        raise ProblemError("category", f"nothing to evaluate: the harder sets {', '.join(HARD_CATEGORIES)} exist in "
+                           f"the {HARD_ENVIRONMENT} environment only")
     todo = [] if report_only else [t for t in tasks if not (directory / "rows" / t.filename).exists()]
     bar = None
     if progress:
