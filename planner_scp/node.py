@@ -91,6 +91,14 @@ REGISTER_TOPIC = "mob/planner/register"
 ZONES_TOPIC = "mob/mapper/zones"
 
 
+#: CPython's GIL switch interval in a process that runs the planner (lowered, never raised, when a
+#: PlannerNode starts; process-wide). A plan releases and re-takes the GIL hundreds of times (numpy
+#: loops, SuperLU, OSQP calls); beside a busy Python thread (the one-process system's simulator) each
+#: re-take waited up to the default 5 ms: a 33 ms plan took 2.8 s, and 0.17 s at 0.2 ms
+#: (``bench/gil_contention.py``, ``bench/results/gil_contention.json``).
+PLAN_SWITCH_INTERVAL_S = 2e-4
+
+
 @dataclass(eq=False)
 class _Job:
     """One goal from receipt to its single status message."""
@@ -154,6 +162,8 @@ class PlannerNode(Node):
         if note:
             self.get_logger().warning(note)
 
+        if sys.getswitchinterval() > PLAN_SWITCH_INTERVAL_S:
+            sys.setswitchinterval(PLAN_SWITCH_INTERVAL_S)
         self._worker = threading.Thread(target=self._run, name="planner_scp-worker", daemon=True)
         self._worker.start()
         self._pub_register.publish(KeyValue(key=PLANNER_NAME, value=PLANNER_DESCRIPTION))

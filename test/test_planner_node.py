@@ -8,6 +8,7 @@ malformed goals answered with NOT_ENOUGH_STATES / BAD_ARGUMENTS and a message.
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 import numpy as np
@@ -24,7 +25,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from choreographer_sim.system import to_parameters
 from planner_scp import node_logic
 from planner_scp import ros_convert as rc
-from planner_scp.node import LATCHED_SUB, RELIABLE, PlannerNode, plan_topic
+from planner_scp.node import LATCHED_SUB, PLAN_SWITCH_INTERVAL_S, RELIABLE, PlannerNode, plan_topic
 from planner_scp.ros_env import reserve_domain_id
 from planner_scp.ros_runtime import RosRuntime
 
@@ -109,10 +110,13 @@ def _check_segment(msg: MultiDOFJointTrajectory, start, goal, n_knots: int) -> N
 
 
 def test_goal_answered_with_segment_status_and_guess():
+    sys.setswitchinterval(0.005)  # CPython's default, whatever earlier tests left
     with hard_timeout(60), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
         h = Harness(rt, num_knots=30)
         reg = wait_for(lambda: h.col.get("mob/planner/register"), 5.0, "registration")
         assert reg[0].key == "scp" and reg[0].value
+        # the worker re-takes the GIL promptly beside busy threads (bench/gil_contention.py)
+        assert sys.getswitchinterval() <= PLAN_SWITCH_INTERVAL_S
         gid = h.send([START, GOAL])
         st = h.status(gid)
         assert st["response"] == "1" and st["response_name"] == "SUCCESS" and st["_level"] == 0
