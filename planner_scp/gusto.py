@@ -31,8 +31,9 @@ rest in scaled units. The keep-out term counts only where the truth is *worse* t
 linearisation of :mod:`planner_scp.collision` under-estimates the signed distance everywhere,
 so a candidate that turns out clearer of an obstacle than predicted is not an inaccurate
 model (rejecting it would shrink the trust region for nothing); for box keep-outs the term is
-zero and ``rho`` is the dynamics model error, the quantity the flight code measured. The true map is evaluated once per candidate (for ``rho``); its Jacobians only
-when an accepted candidate becomes the next reference (not for rejected or final candidates).
+zero and ``rho`` is the dynamics model error, the quantity the flight code measured. The true
+map is evaluated once per candidate (for ``rho``); its Jacobians only when an accepted candidate
+becomes the next reference (not for rejected or final candidates).
 
 The first QP is warm-started with the guess and, by default (``dual_warm_start``), with the
 multipliers that make the guess closest to stationary (:meth:`ConvexSubproblem.estimate_duals`),
@@ -114,7 +115,8 @@ class GustoConfig:
             "constraint_tolerance": self.constraint_tolerance > 0,
             "trust_region_tolerance": 0 <= self.trust_region_tolerance < 1, "cost_tolerance": self.cost_tolerance >= 0,
             "dynamics_tolerance": self.dynamics_tolerance > 0, "convergence_tolerance": self.convergence_tolerance > 0,
-            "osqp_max_iter": self.osqp_max_iter >= 1, "equality_start_max_knots": self.equality_start_max_knots >= 0, "osqp_eps_abs": self.osqp_eps_abs >= 0,
+            "osqp_max_iter": self.osqp_max_iter >= 1, "osqp_eps_abs": self.osqp_eps_abs >= 0,
+            "equality_start_max_knots": self.equality_start_max_knots >= 0,
             "osqp_eps_rel": self.osqp_eps_rel >= 0, "osqp_eps_min": self.osqp_eps_min >= 0, "osqp_rho": self.osqp_rho > 0,
             "time_limit_s": self.time_limit_s >= 0,
         }
