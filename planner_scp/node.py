@@ -94,7 +94,7 @@ ZONES_TOPIC = "mob/mapper/zones"
 #: CPython's GIL switch interval in a process that runs the planner (lowered, never raised, when a
 #: PlannerNode starts; process-wide). A plan releases and re-takes the GIL hundreds of times (numpy
 #: loops, SuperLU, OSQP calls); beside a busy Python thread (the one-process system's simulator) each
-#: re-take waited up to the default 5 ms: a 33 ms plan took 2.8 s, and 0.17 s at 0.2 ms
+#: re-take waited up to the default 5 ms: plans of 52 ms alone took 2.3 s, and 0.14 s at 0.2 ms
 #: (``bench/gil_contention.py``, ``bench/results/gil_contention.json``).
 PLAN_SWITCH_INTERVAL_S = 2e-4
 
