@@ -60,10 +60,10 @@ sys.path.insert(1, str(HERE))
 
 from readme_sections import replace_section
 
-from planner_scp.feasibility import check
+from planner_scp.core.feasibility import check
+from planner_scp.core.quaternion import angle_between
 from planner_scp.gusto import GustoConfig, plan
 from planner_scp.learning.sampler import CATEGORIES, sample_problem
-from planner_scp.quaternion import angle_between
 
 SEED = 2
 ENVS = ("iss", "granite")

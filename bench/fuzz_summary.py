@@ -70,8 +70,9 @@ def hypothesis_counts(examples: int) -> dict[str, Any]:
     from hypothesis import strategies as st
     from test_fuzz_problem_files import junk, problem_dicts
 
+    from planner_scp.core.errors import ProblemError
+    from planner_scp.files.problem_file import load_problem, problem_from_dict
     from planner_scp.gusto import GustoConfig
-    from planner_scp.problem import ProblemError, load_problem, problem_from_dict
 
     out: dict[str, Any] = {}
     cfg = settings(max_examples=examples, deadline=None, database=None, suppress_health_check=list(HealthCheck))

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planner_scp.files.problem_file import problem_from_dict
 from planner_scp.gusto import GustoConfig, plan
-from planner_scp.problem import problem_from_dict
 
 HERE = Path(__file__).resolve().parent
 GOALS = ([11.5, -6.5, 4.9], [10.4, -6.2, 5.2], [11.2, -8.8, 4.6])

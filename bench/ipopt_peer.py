@@ -41,12 +41,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from planner_scp.feasibility import check
+from planner_scp.core.feasibility import check
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.quaternion import conjugate, left_matrix
+from planner_scp.core.trajectory import Trajectory
 from planner_scp.guesses import cold_guess
-from planner_scp.problem import PlanProblem
 from planner_scp.qp import Scaling
-from planner_scp.quaternion import conjugate, left_matrix
-from planner_scp.trajectory import Trajectory
 
 NX, NU = 13, 6
 SD_EPS = 1e-6

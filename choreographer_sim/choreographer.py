@@ -66,10 +66,11 @@ from choreographer_sim.codes import FlightMode, MotionResponse, MotionState, fli
 from choreographer_sim.validation import check_segment
 from choreographer_sim.zones import ZoneSet, boxes_from_flat, default_zones, load_zones
 from planner_scp import ros_convert as rc
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.segment import Segment
+from planner_scp.files.environment import load_environment
 from planner_scp.node import LATCHED, LATCHED_SUB, REGISTER_TOPIC, RELIABLE, ZONES_TOPIC, plan_topic
 from planner_scp.node_logic import GoalId, PlanResponse
-from planner_scp.problem import ProblemError, load_environment
-from planner_scp.segment import Segment
 
 #: loc/pose subscription: reliable, keep only the newest sample.
 LATEST_POSE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,

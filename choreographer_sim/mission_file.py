@@ -42,7 +42,10 @@ from typing import Any
 
 import numpy as np
 
-from planner_scp.problem import Box, Environment, ProblemError, State, load_environment, read_mapping
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import Box, Environment, State
+from planner_scp.files.environment import load_environment
+from planner_scp.files.mapping import read_mapping
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
 MODES = ("cold", "warm")

@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 
 from choreographer_sim.codes import FlightMode, MotionResponse
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.quaternion import angle_between
+from planner_scp.files.environment import load_environment
 from planner_scp.node_logic import ParamSpec
-from planner_scp.problem import ProblemError, load_environment
-from planner_scp.quaternion import angle_between
 
 
 def _range(lo: float, hi: float, allow: Sequence[float] = ()) -> Any:

@@ -26,10 +26,10 @@ from enum import Enum
 
 import numpy as np
 
-from planner_scp.dynamics import NX, Q, R, V, W
-from planner_scp.problem import Box, RobotModel
-from planner_scp.quaternion import angle_between, conjugate, multiply, normalize
-from planner_scp.segment import Segment, Setpoint, rotation_vector_to_quaternion
+from planner_scp.core.dynamics import NX, Q, R, V, W
+from planner_scp.core.problem import Box, RobotModel
+from planner_scp.core.quaternion import angle_between, conjugate, multiply, normalize
+from planner_scp.core.segment import Segment, Setpoint, rotation_vector_to_quaternion
 
 CONTROL_RATE_HZ = 62.5
 

@@ -36,9 +36,9 @@ from choreographer_sim.sim_node import SimulatorNode
 from choreographer_sim.trapezoidal_node import TrapezoidalPlannerNode
 from planner_scp import node_logic
 from planner_scp import ros_convert as rc
+from planner_scp.files.resources import config_dir
 from planner_scp.node import RELIABLE, PlannerNode
 from planner_scp.node_logic import GoalId
-from planner_scp.resources import config_dir
 from planner_scp.ros_runtime import RosRuntime
 
 #: Topics a run records (wait_ready waits until the recorder has each one).

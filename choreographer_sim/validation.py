@@ -32,7 +32,7 @@ import numpy as np
 
 from choreographer_sim.codes import FlightMode, MotionResponse
 from choreographer_sim.zones import ZoneSet
-from planner_scp.segment import Segment
+from planner_scp.core.segment import Segment
 
 MIN_CONTROL_RATE_HZ = 1.0
 VALIDATION_RATE_HZ = 10.0

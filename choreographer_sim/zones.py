@@ -19,7 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from planner_scp.problem import Box, ProblemError, load_environment, read_mapping
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import Box
+from planner_scp.files.environment import load_environment
+from planner_scp.files.mapping import read_mapping
 
 
 @dataclass(frozen=True)

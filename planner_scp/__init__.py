@@ -12,19 +12,19 @@ import importlib
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "Box": "planner_scp.problem",
-    "Environment": "planner_scp.problem",
-    "Limits": "planner_scp.problem",
-    "PlanProblem": "planner_scp.problem",
-    "ProblemError": "planner_scp.problem",
-    "RobotModel": "planner_scp.problem",
-    "State": "planner_scp.problem",
-    "load_environment": "planner_scp.problem",
-    "load_problem": "planner_scp.problem",
+    "Box": "planner_scp.core.problem",
+    "Environment": "planner_scp.core.problem",
+    "Limits": "planner_scp.core.problem",
+    "PlanProblem": "planner_scp.core.problem",
+    "ProblemError": "planner_scp.core.errors",
+    "RobotModel": "planner_scp.core.problem",
+    "State": "planner_scp.core.problem",
+    "load_environment": "planner_scp.files.environment",
+    "load_problem": "planner_scp.files.problem_file",
     "GustoConfig": "planner_scp.gusto",
     "plan": "planner_scp.gusto",
-    "PlanResult": "planner_scp.result",
-    "PlanStatus": "planner_scp.result",
+    "PlanResult": "planner_scp.core.result",
+    "PlanStatus": "planner_scp.core.result",
 }
 
 __all__ = [

@@ -37,11 +37,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner_scp.dynamics import R, V, W, discretize
-from planner_scp.problem import PlanProblem
+from planner_scp.core.dynamics import R, V, W, discretize
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.quaternion import angle_between
+from planner_scp.core.trajectory import Trajectory
 from planner_scp.qp import Scaling
-from planner_scp.quaternion import angle_between
-from planner_scp.trajectory import Trajectory
 
 COLLISION_WEIGHT = 20.0
 COST_WEIGHT = 0.1

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
 
-from planner_scp.problem import ProblemError
+from planner_scp.core.errors import ProblemError
 
 #: modules that add subcommands (imported lazily; a missing optional dependency only hides them)
 BUILTIN_SUBCOMMANDS = (
@@ -28,14 +28,14 @@ def _parse_override(text: str) -> tuple[str, object]:
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
     key, value = text.split("=", 1)
-    from planner_scp.yaml_load import safe_load
+    from planner_scp.files.yaml_load import safe_load
 
     return key.strip(), safe_load(value)
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
+    from planner_scp.files.problem_file import load_problem, problem_from_dict
     from planner_scp.gusto import GustoConfig, plan
-    from planner_scp.problem import load_problem, problem_from_dict
 
     problem = load_problem(args.problem)
     if args.num_knots is not None or args.horizon is not None:

@@ -16,10 +16,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from planner_scp.dynamics import NU, NX, Q, R, V, W
-from planner_scp.problem import Box, PlanProblem
-from planner_scp.quaternion import conjugate, multiply, normalize
-from planner_scp.trajectory import Trajectory
+from planner_scp.core.dynamics import NU, NX, Q, R, V, W
+from planner_scp.core.problem import Box, PlanProblem
+from planner_scp.core.quaternion import conjugate, multiply, normalize
+from planner_scp.core.trajectory import Trajectory
 
 GRID_RESOLUTION = 0.1  # m
 MAX_CELLS = 400_000

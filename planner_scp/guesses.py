@@ -13,10 +13,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from planner_scp.dynamics import NU, NX, Q, R
-from planner_scp.problem import PlanProblem, ProblemError
-from planner_scp.quaternion import slerp
-from planner_scp.trajectory import Trajectory
+from planner_scp.core.dynamics import NU, NX, Q, R
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.quaternion import slerp
+from planner_scp.core.trajectory import Trajectory
 
 #: A provider returns a trajectory, or (trajectory, kind) when it chose among candidates.
 GuessProvider = Callable[[PlanProblem], "Trajectory | tuple[Trajectory, str]"]

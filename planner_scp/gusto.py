@@ -60,14 +60,15 @@ from typing import Any
 
 import numpy as np
 
-from planner_scp.collision import linearize_keepouts
-from planner_scp.dynamics import Q, R, discretize, rk4_step
-from planner_scp.feasibility import check
+from planner_scp.core.collision import linearize_keepouts
+from planner_scp.core.dynamics import Q, R, discretize, rk4_step
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.feasibility import check
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.result import IterationRecord, PlanResult, PlanStatus
+from planner_scp.core.trajectory import Trajectory
 from planner_scp.guesses import resolve_guess
-from planner_scp.problem import PlanProblem, ProblemError
 from planner_scp.qp import KEEPOUT_SCALE, ConvexSubproblem, Linearization, QPStatus
-from planner_scp.result import IterationRecord, PlanResult, PlanStatus
-from planner_scp.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from planner_scp import ros_convert as rc
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.result import IterationRecord
+from planner_scp.core.segment import Segment
+from planner_scp.files.environment import load_environment
 from planner_scp.node_logic import (
     PARAMETERS,
     PLANNER_DESCRIPTION,
@@ -62,10 +66,7 @@ from planner_scp.node_logic import (
     response_for,
     validate_parameter,
 )
-from planner_scp.problem import ProblemError, load_environment
-from planner_scp.result import IterationRecord
 from planner_scp.ros_env import configure_loopback
-from planner_scp.segment import Segment
 
 #: QoS of the request/answer topics: reliable, volatile, a few deep.
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
@@ -411,7 +412,7 @@ class PlannerNode(Node):
 
 def default_params_args(argv: Sequence[str]) -> list[str]:
     """``argv`` with the shipped ``config/planner_scp.yaml`` loaded first (the user's --params-file wins)."""
-    from planner_scp.resources import config_dir
+    from planner_scp.files.resources import config_dir
 
     try:
         path = config_dir() / "planner_scp.yaml"

@@ -25,20 +25,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from planner_scp.problem import (
-    MAX_KNOTS,
-    MAX_OBSTACLES,
-    MIN_KNOTS,
-    QUATERNION_NORM_TOLERANCE,
-    Box,
-    Limits,
-    PlanProblem,
-    ProblemError,
-    State,
-    load_environment,
-)
-from planner_scp.quaternion import angle_between
-from planner_scp.result import PlanResult, PlanStatus
+from planner_scp.core.errors import QUATERNION_NORM_TOLERANCE, ProblemError
+from planner_scp.core.problem import MAX_KNOTS, MAX_OBSTACLES, MIN_KNOTS, Box, Limits, PlanProblem, State
+from planner_scp.core.quaternion import angle_between
+from planner_scp.core.result import PlanResult, PlanStatus
+from planner_scp.files.environment import load_environment
 
 if TYPE_CHECKING:
     from planner_scp.gusto import GustoConfig

@@ -39,9 +39,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import linprog, nnls  # at import: the first plan should not pay for loading them
 
-from planner_scp.dynamics import NU, NX, Q, R, V, W
-from planner_scp.problem import PlanProblem
-from planner_scp.quaternion import conjugate, left_matrix
+from planner_scp.core.dynamics import NU, NX, Q, R, V, W
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.quaternion import conjugate, left_matrix
 
 INF = 1e30
 #: distance kept from the keep-in walls beyond the robot radius (relaxed where the start or goal is

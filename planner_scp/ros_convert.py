@@ -29,9 +29,10 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import Box
+from planner_scp.core.segment import Segment
 from planner_scp.node_logic import GoalId, PlanRequest, PoseIn, Zones, format_value
-from planner_scp.problem import Box, ProblemError
-from planner_scp.segment import Segment
 
 JOINT_NAME = "body"
 NS_KEEPIN = "keepin"

@@ -37,7 +37,7 @@ _PROCESS_LEASE: DomainLease | None = None
 
 def profile_path() -> Path:
     """The shipped loopback-only Fast DDS profile (``config/fastdds_localhost.xml``)."""
-    from planner_scp.resources import config_dir
+    from planner_scp.files.resources import config_dir
 
     path = config_dir() / PROFILE_FILE_NAME
     if not path.is_file():

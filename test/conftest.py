@@ -14,8 +14,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from planner_scp.problem import Box, PlanProblem, State, load_environment
-from planner_scp.quaternion import from_axis_angle
+from planner_scp.core.problem import Box, PlanProblem, State
+from planner_scp.core.quaternion import from_axis_angle
+from planner_scp.files.environment import load_environment
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 

@@ -14,11 +14,13 @@ from choreographer_sim.simulator import LocalizationConfig, Mode, Simulator, rk4
 from choreographer_sim.trapezoidal import TrapezoidalSettings, facing_quaternion, plan_trapezoidal
 from choreographer_sim.validation import check_segment
 from choreographer_sim.zones import ZoneSet, boxes_from_flat, default_zones, load_zones
-from planner_scp.dynamics import rk4_step
+from planner_scp.core.dynamics import rk4_step
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import Box
+from planner_scp.core.quaternion import angle_between, from_axis_angle
+from planner_scp.files.environment import load_environment
+from planner_scp.files.resources import config_dir
 from planner_scp.node_logic import PlanResponse
-from planner_scp.problem import Box, ProblemError, load_environment
-from planner_scp.quaternion import angle_between, from_axis_angle
-from planner_scp.resources import config_dir
 
 NOMINAL = flight_modes()["nominal"]
 I = (0.0, 0.0, 0.0, 1.0)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from planner_scp.core.result import PlanStatus
 from planner_scp.guesses import cold_guess
 from planner_scp.gusto import GustoConfig, _linearize, plan
 from planner_scp.qp import ConvexSubproblem
-from planner_scp.result import PlanStatus
 
 
 def _solved_subproblem(problem):
@@ -60,7 +60,7 @@ def test_dual_warm_start_from_the_solution_needs_a_fraction_of_the_admm_iteratio
 
 
 def test_dual_warm_start_is_a_solver_parameter(iss_obstacle):
-    from planner_scp.problem import ProblemError
+    from planner_scp.core.errors import ProblemError
 
     assert GustoConfig().dual_warm_start is True
     with pytest.raises(ProblemError, match="dual_warm_start"):

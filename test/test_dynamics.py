@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from planner_scp import dynamics as dyn
+from planner_scp.core import dynamics as dyn
 from planner_scp.qp import AD_PATTERN, BD_PATTERN
 
 

@@ -5,12 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner_scp.dynamics import NX
+from planner_scp.core.dynamics import NX
+from planner_scp.core.result import PlanStatus
+from planner_scp.files.problem_file import load_problem
 from planner_scp.guesses import cold_guess
 from planner_scp.gusto import GustoConfig, _linearize, plan
-from planner_scp.problem import load_problem
 from planner_scp.qp import BALL_DIRECTIONS, ConvexSubproblem
-from planner_scp.result import PlanStatus
 
 ROOT = Path(__file__).resolve().parents[1]
 OSQP_CHECK_INTERVAL = 25  # OSQP's default check_termination: iteration counts come in steps of it

@@ -8,7 +8,9 @@ import numpy as np
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from planner_scp.problem import PlanProblem, ProblemError, load_problem, problem_from_dict
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import PlanProblem
+from planner_scp.files.problem_file import load_problem, problem_from_dict
 
 floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), st.integers(-10**6, 10**6),
                    st.sampled_from([0.0, -0.0, 1.0, 1e308, -1e-300]))
@@ -101,9 +103,9 @@ def test_json_and_yaml_give_the_same_problem(tmp_path):
 @given(st.integers(0, 2**31 - 1))
 def test_plan_never_raises_on_valid_problems(seed):
     """Whatever the sampled problem, plan() returns a result with a known status and finite numbers."""
+    from planner_scp.core.result import PlanStatus
     from planner_scp.gusto import GustoConfig, plan
     from planner_scp.learning.sampler import CATEGORIES, sample_problem
-    from planner_scp.result import PlanStatus
 
     rng = np.random.default_rng(seed)
     env = ["iss", "granite"][int(rng.integers(2))]

@@ -7,11 +7,11 @@ import pytest
 from conftest import make_problem
 
 from planner_scp.auto_guess import candidates, is_convex, score
-from planner_scp.dynamics import discretize
+from planner_scp.core.dynamics import discretize
+from planner_scp.core.quaternion import from_axis_angle
 from planner_scp.geometric import geometric_guess, segment_is_free, waypoints
 from planner_scp.guesses import cold_guess
 from planner_scp.gusto import plan
-from planner_scp.quaternion import from_axis_angle
 
 
 def test_straight_line_when_free_and_dynamically_consistent(iss_rotation):

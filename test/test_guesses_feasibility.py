@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from planner_scp.feasibility import check
+from planner_scp.core.feasibility import check
+from planner_scp.core.quaternion import angle_between
+from planner_scp.core.trajectory import Trajectory
 from planner_scp.guesses import cold_guess
 from planner_scp.gusto import plan
-from planner_scp.quaternion import angle_between
-from planner_scp.trajectory import Trajectory
 
 
 def test_cold_guess_is_straight_line_with_slerp(iss_rotation):

@@ -8,11 +8,11 @@ import pytest
 from conftest import make_problem
 from independent_check import assert_feasible
 
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.quaternion import from_axis_angle, yaw_quaternion
+from planner_scp.core.result import PlanStatus
 from planner_scp.gusto import GustoConfig, plan
-from planner_scp.problem import ProblemError
 from planner_scp.qp import ConvexSubproblem
-from planner_scp.quaternion import from_axis_angle, yaw_quaternion
-from planner_scp.result import PlanStatus
 
 
 def _run(problem, **cfg):

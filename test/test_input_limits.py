@@ -14,7 +14,9 @@ from ros_helpers import hard_timeout
 from test_planner_node import FAR_GOAL, START, Harness
 
 from planner_scp import node_logic
-from planner_scp.problem import MAX_KNOTS, MAX_OBSTACLES, MIN_KNOTS, Box, ProblemError, problem_from_dict
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import MAX_KNOTS, MAX_OBSTACLES, MIN_KNOTS, Box
+from planner_scp.files.problem_file import problem_from_dict
 from planner_scp.ros_env import reserve_domain_id
 from planner_scp.ros_runtime import RosRuntime
 

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from planner_scp.core.quaternion import angle_between
 from planner_scp.learning import polyfit
 from planner_scp.learning.features import encode
 from planner_scp.learning.sampler import CATEGORIES, sample_problem
 from planner_scp.learning.targets import from_normalised, to_normalised
-from planner_scp.quaternion import angle_between
 
 
 @pytest.mark.parametrize("env_name", ["iss", "granite"])
 def test_sampler_labels_and_ranges(env_name):
-    from planner_scp.problem import load_environment
+    from planner_scp.files.environment import load_environment
 
     env = load_environment(env_name)
     s = env.sampling
@@ -52,7 +52,7 @@ def test_sampler_is_reproducible_and_ood_differs():
     c = sample_problem("iss", "Obs_Seen", 8, 11).problem
     assert not np.array_equal(a.start.position, c.start.position)
     # Obs_OOD: larger than any training box, or placed beyond the training offset
-    from planner_scp.problem import load_environment
+    from planner_scp.files.environment import load_environment
 
     s = load_environment("iss").sampling
     origin, reach, smax = np.asarray(s["origin"]), s["obstacle_offset_max"], np.asarray(s["obstacle_size_max"])
@@ -66,8 +66,9 @@ def test_sampler_is_reproducible_and_ood_differs():
 
 
 def test_harder_sets_put_boxes_on_the_line_and_exist_on_the_iss_only():
+    from planner_scp.core.errors import ProblemError
+    from planner_scp.files.environment import load_environment
     from planner_scp.learning.sampler import HARD_CATEGORIES
-    from planner_scp.problem import ProblemError, load_environment
 
     s = load_environment("iss").sampling
     smin, smax = np.asarray(s["obstacle_size_min"]), np.asarray(s["obstacle_size_max"])

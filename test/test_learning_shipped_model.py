@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner_scp.files.resources import models_dir
 from planner_scp.learning.sampler import sample_problem
-from planner_scp.resources import models_dir
 
 DEFAULT = models_dir() / "default"
 pytestmark = pytest.mark.skipif(not DEFAULT.with_suffix(".pt").exists(), reason="no shipped model")
@@ -28,9 +28,9 @@ def test_shipped_model_files_are_plain_tensors_and_documented():
 
 
 def test_nn_guess_fits_any_grid_and_converges():
+    from planner_scp.core.quaternion import angle_between
     from planner_scp.gusto import plan
     from planner_scp.learning.warm_start import load_cached, nn_guess
-    from planner_scp.quaternion import angle_between
 
     model = load_cached()
     import torch

@@ -124,7 +124,7 @@ def test_shipped_missions_validate():
 
 def test_unreadable_mission_and_zone_files_name_the_field(tmp_path):
     from choreographer_sim.zones import load_zones
-    from planner_scp.problem import ProblemError
+    from planner_scp.core.errors import ProblemError
 
     bad = tmp_path / "bad.yaml"
     bad.write_bytes(b"\x80\x81 not text")

@@ -9,12 +9,14 @@ import pytest
 import yaml
 
 from planner_scp import node_logic as nl
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import Box
+from planner_scp.core.result import PlanResult, PlanStatus
+from planner_scp.core.segment import Segment
+from planner_scp.files.environment import load_environment
+from planner_scp.files.resources import config_dir
 from planner_scp.gusto import plan
 from planner_scp.node_logic import GoalId, PlanRequest, PlanResponse, PoseIn, Zones
-from planner_scp.problem import Box, ProblemError, load_environment
-from planner_scp.resources import config_dir
-from planner_scp.result import PlanResult, PlanStatus
-from planner_scp.segment import Segment
 
 START = PoseIn((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
 GOAL = PoseIn((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))

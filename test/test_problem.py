@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from planner_scp.problem import ProblemError, default_horizon, load_problem, problem_from_dict
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import default_horizon
+from planner_scp.files.problem_file import load_problem, problem_from_dict
 
 GOOD = {
     "environment": "iss",

@@ -9,6 +9,9 @@ import pytest
 import torch
 import yaml
 
+from planner_scp.core.problem import Box, PlanProblem, State
+from planner_scp.files.environment import load_environment
+from planner_scp.files.resources import models_dir
 from planner_scp.learning import polyfit
 from planner_scp.learning.model import WarmStartModel, load_model
 from planner_scp.learning.sampler import sample_problem
@@ -23,8 +26,6 @@ from planner_scp.learning.set_model import (
 )
 from planner_scp.learning.targets import prior_coefficients
 from planner_scp.learning.train import TrainConfig, fit_model, split_indices
-from planner_scp.problem import Box, PlanProblem, State, load_environment
-from planner_scp.resources import models_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = models_dir() / "obstacle_set"

@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from planner_scp.atomic import atomic_open
+from planner_scp.core.atomic import atomic_open
 from planner_scp.learning.parallel import map_unordered
 
 FORMAT = "planner_scp.dataset/1"
@@ -219,9 +219,9 @@ def _git_commit() -> str | None:
 
 def build_manifest(spec: DatasetSpec) -> dict[str, Any]:
     """The manifest of a dataset: everything needed to regenerate or interpret it."""
+    from planner_scp.files.environment import load_environment
     from planner_scp.gusto import GustoConfig
     from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE
-    from planner_scp.problem import load_environment
 
     envs = sorted({env for env, _, _ in spec.plan})
     sampler = {}

@@ -53,12 +53,12 @@ from typing import Any
 
 import numpy as np
 
-from planner_scp.atomic import atomic_open
+from planner_scp.core.atomic import atomic_open
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.result import json_safe
 from planner_scp.learning.dataset import SLUGS
 from planner_scp.learning.parallel import map_unordered
 from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT
-from planner_scp.problem import ProblemError
-from planner_scp.result import json_safe
 
 METHODS = ("cold", "cold_flight", "warm", "warm_primal", "prior", "fit", "oracle", "auto", "nn_set")
 #: solver flags of the ablation methods, on top of the evaluation's solver settings

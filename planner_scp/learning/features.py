@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner_scp.problem import Box, PlanProblem
+from planner_scp.core.problem import Box, PlanProblem
 
 NUM_FEATURES = 20
 FEATURE_NAMES = ("r0x", "r0y", "r0z", "q0x", "q0y", "q0z", "q0w", "r1x", "r1y", "r1z", "q1x", "q1y", "q1z", "q1w",

@@ -28,11 +28,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from planner_scp.atomic import atomic_open
+from planner_scp.core.atomic import atomic_open
+from planner_scp.core.problem import PlanProblem
 from planner_scp.learning import polyfit
 from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE, NUM_FEATURES, encode
 from planner_scp.learning.targets import PRIOR_NAME, prior_coefficients
-from planner_scp.problem import PlanProblem
 
 if TYPE_CHECKING:
     from planner_scp.learning.set_model import SetWarmStartModel

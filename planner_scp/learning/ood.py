@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from planner_scp.atomic import atomic_open
+from planner_scp.core.atomic import atomic_open
+from planner_scp.core.problem import PlanProblem
 from planner_scp.learning.features import encode
-from planner_scp.problem import PlanProblem
 
 DEFAULT_PATH = Path(__file__).resolve().parents[1] / "models" / "default_ood.npz"
 

@@ -36,8 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner_scp.problem import Box, Environment, PlanProblem, ProblemError, State, load_environment
-from planner_scp.quaternion import yaw_quaternion
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import Box, Environment, PlanProblem, State
+from planner_scp.core.quaternion import yaw_quaternion
+from planner_scp.files.environment import load_environment
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
 TRAIN_CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen")

@@ -43,11 +43,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from planner_scp.core.problem import PlanProblem
 from planner_scp.learning import polyfit
 from planner_scp.learning.features import FEATURE_NAMES, encode
 from planner_scp.learning.model import Normalisation, write_model_files
 from planner_scp.learning.targets import PRIOR_NAME, prior_coefficients
-from planner_scp.problem import PlanProblem
 
 ARCHITECTURE = "ObstacleSetNet"
 NUM_POSE = 14

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner_scp.dynamics import NU, NX, Q, R, V, W
+from planner_scp.core.dynamics import NU, NX, Q, R, V, W
 
 
 def to_normalised(x: np.ndarray, u: np.ndarray, start_position: np.ndarray, start_sign: np.ndarray | float,
@@ -78,7 +78,7 @@ def prior_coefficients(features: np.ndarray) -> np.ndarray:
     attitude coupling), which is small and smooth, instead of re-deriving a linear map of its
     inputs to a precision of centimetres.
     """
-    from planner_scp.quaternion import conjugate, multiply
+    from planner_scp.core.quaternion import conjugate, multiply
 
     f = np.asarray(features, dtype=float)
     r0, q0, r1, q1 = f[..., 0:3], f[..., 3:7], f[..., 7:10], f[..., 10:14]

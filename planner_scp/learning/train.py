@@ -30,12 +30,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from planner_scp.core.quaternion import angle_between, normalize, slerp
 from planner_scp.learning import polyfit
 from planner_scp.learning.dataset import Dataset, load
 from planner_scp.learning.model import Normalisation, WarmStartMLP, WarmStartModel, network_inputs
 from planner_scp.learning.targets import PRIOR_NAME, from_normalised, prior_coefficients, to_normalised
 from planner_scp.learning.warm_start import fix_endpoints
-from planner_scp.quaternion import angle_between, normalize, slerp
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ class TrainResult:
 
 def robot_arrays(data: Dataset) -> tuple[np.ndarray, np.ndarray]:
     """Mass (n,) and principal inertia (n, 3) per row, from the environment of each row."""
-    from planner_scp.problem import load_environment
+    from planner_scp.files.environment import load_environment
 
     mass = np.zeros(len(data))
     inertia = np.zeros((len(data), 3))

@@ -36,15 +36,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner_scp.dynamics import NU, NX, Q, R, V, W
+from planner_scp.core.dynamics import NU, NX, Q, R, V, W
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.quaternion import normalize
+from planner_scp.core.trajectory import Trajectory
+from planner_scp.files.resources import models_dir
 from planner_scp.guesses import register_guess
 from planner_scp.learning import polyfit
 from planner_scp.learning.model import WarmStartModel, load_model
 from planner_scp.learning.targets import from_normalised
-from planner_scp.problem import PlanProblem
-from planner_scp.quaternion import normalize
-from planner_scp.resources import models_dir
-from planner_scp.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from planner_scp.learning.set_model import SetWarmStartModel

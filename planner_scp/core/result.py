@@ -1,4 +1,5 @@
-"""What a plan returns, and its solution file (JSON)."""
+"""What a plan returns, and how it writes itself as a solution file (JSON; read back by
+:func:`planner_scp.files.solution.load_solution`)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,8 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from planner_scp.atomic import atomic_open
-from planner_scp.trajectory import Trajectory
+from planner_scp.core.atomic import atomic_open
+from planner_scp.core.trajectory import Trajectory
 
 
 class PlanStatus(str, Enum):
@@ -119,11 +118,3 @@ def json_safe(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [json_safe(v) for v in obj]
     return obj
-
-
-def load_solution(path: str | Path) -> dict[str, Any]:
-    """Read a solution file; the trajectory comes back as numpy arrays under ``t``, ``x``, ``u``."""
-    data = json.loads(Path(path).read_text())
-    for key in ("t", "x", "u"):
-        data[key] = np.asarray(data.get(key, []), dtype=float)
-    return data

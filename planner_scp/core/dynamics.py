@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner_scp.problem import RobotModel
+from planner_scp.core.problem import RobotModel
 
 NX = 13
 NU = 6

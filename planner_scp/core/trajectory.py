@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner_scp.dynamics import NU, NX
+from planner_scp.core.dynamics import NU, NX
 
 
 @dataclass(frozen=True)

@@ -8,69 +8,24 @@ Conventions (see the README): SI units, world frame, quaternions scalar-last
 ``(qx, qy, qz, qw)`` body-to-world, angular velocity in the body frame.
 """
 
+
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from planner_scp.quaternion import angle_between, normalize
+from planner_scp.core.errors import ProblemError, check_positive, check_unit_quaternion, check_vector
+from planner_scp.core.quaternion import angle_between
 
-#: Largest accepted deviation of a given quaternion's norm from 1 before it is rejected.
-QUATERNION_NORM_TOLERANCE = 1e-3
 #: Knot-count limits the planner accepts (the flight used N = 800).
 MIN_KNOTS = 4
 MAX_KNOTS = 2000
 #: Most keep-out boxes one problem may carry.
 MAX_OBSTACLES = 64
-
-
-class ProblemError(ValueError):
-    """Invalid problem input; ``field`` names the offending entry (e.g. ``goal.orientation``)."""
-
-    def __init__(self, field_name: str, message: str):
-        self.field = field_name
-        self.reason = message
-        super().__init__(f"{field_name}: {message}")
-
-
-def _vector(value: Any, size: int, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ProblemError(name, f"expected {size} numbers, got {value!r}") from None
-    if arr.size != size:
-        raise ProblemError(name, f"expected {size} numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ProblemError(name, f"must be finite, got {arr.tolist()}")
-    arr.setflags(write=False)
-    return arr
-
-
-def _positive(value: Any, name: str, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ProblemError(name, f"expected a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ProblemError(name, f"must be {'non-negative' if allow_zero else 'positive'} and finite, got {v}")
-    return v
-
-
-def _unit_quaternion(value: Any, name: str) -> np.ndarray:
-    q = _vector(value, 4, name)
-    with np.errstate(over="ignore"):
-        norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
-        raise ProblemError(name, f"quaternion [qx, qy, qz, qw] must have unit norm, got norm {norm:.6g}")
-    q = normalize(q)
-    q.setflags(write=False)
-    return q
 
 
 @dataclass(frozen=True)
@@ -83,7 +38,7 @@ class Box:
     @staticmethod
     def from_corners(a: Sequence[float], b: Sequence[float], name: str = "box") -> Box:
         """Box from two opposite corners in any order (Astrobee zones may come flipped)."""
-        pa, pb = _vector(a, 3, f"{name}.min"), _vector(b, 3, f"{name}.max")
+        pa, pb = check_vector(a, 3, f"{name}.min"), check_vector(b, 3, f"{name}.max")
         lo, hi = np.minimum(pa, pb), np.maximum(pa, pb)
         if np.any(hi - lo <= 0):
             raise ProblemError(name, f"box must have positive size on every axis, got min {pa.tolist()} max {pb.tolist()}")
@@ -162,10 +117,10 @@ class Limits:
                          desired_omega: float, desired_alpha: float) -> Limits:
         """Astrobee's derivation: F_max = m * accel, M_max = min(J) * alpha."""
         return Limits(
-            v_max=_positive(desired_vel, "limits.desired_vel"),
-            w_max=_positive(desired_omega, "limits.desired_omega"),
-            f_max=robot.mass * _positive(desired_accel, "limits.desired_accel"),
-            m_max=float(np.min(robot.inertia)) * _positive(desired_alpha, "limits.desired_alpha"),
+            v_max=check_positive(desired_vel, "limits.desired_vel"),
+            w_max=check_positive(desired_omega, "limits.desired_omega"),
+            f_max=robot.mass * check_positive(desired_accel, "limits.desired_accel"),
+            m_max=float(np.min(robot.inertia)) * check_positive(desired_alpha, "limits.desired_alpha"),
         )
 
     def to_dict(self) -> dict:
@@ -207,10 +162,10 @@ class State:
             if key not in data:
                 raise ProblemError(f"{name}.{key}", "missing")
         return State(
-            position=_vector(data["position"], 3, f"{name}.position"),
-            orientation=_unit_quaternion(data["orientation"], f"{name}.orientation"),
-            velocity=_vector(data.get("velocity", [0, 0, 0]), 3, f"{name}.velocity"),
-            angular_velocity=_vector(data.get("angular_velocity", [0, 0, 0]), 3, f"{name}.angular_velocity"),
+            position=check_vector(data["position"], 3, f"{name}.position"),
+            orientation=check_unit_quaternion(data["orientation"], f"{name}.orientation"),
+            velocity=check_vector(data.get("velocity", [0, 0, 0]), 3, f"{name}.velocity"),
+            angular_velocity=check_vector(data.get("angular_velocity", [0, 0, 0]), 3, f"{name}.angular_velocity"),
         )
 
     def as_vector(self) -> np.ndarray:
@@ -271,10 +226,10 @@ class PlanProblem:
                horizon_margin: float = 1.5) -> PlanProblem:
         """Validated constructor; fills the horizon and knot count by the documented rules."""
         limits = limits or environment.default_limits
-        radius = environment.robot.radius if robot_radius is None else _positive(robot_radius, "robot_radius", True)
-        clearance = _positive(clearance, "clearance", allow_zero=True)
-        goal_position_tolerance = _positive(goal_position_tolerance, "goal_tolerance.position")
-        goal_attitude_tolerance = _positive(goal_attitude_tolerance, "goal_tolerance.attitude")
+        radius = environment.robot.radius if robot_radius is None else check_positive(robot_radius, "robot_radius", True)
+        clearance = check_positive(clearance, "clearance", allow_zero=True)
+        goal_position_tolerance = check_positive(goal_position_tolerance, "goal_tolerance.position")
+        goal_attitude_tolerance = check_positive(goal_attitude_tolerance, "goal_tolerance.attitude")
         if len(obstacles) > MAX_OBSTACLES:
             raise ProblemError("obstacles", f"at most {MAX_OBSTACLES} keep-out boxes are supported, got {len(obstacles)}")
         if np.any(goal.velocity != 0) or np.any(goal.angular_velocity != 0):
@@ -294,9 +249,9 @@ class PlanProblem:
                                        f"(signed distance {float(sd):.3g} m): the {label} collides")
         if horizon_s is None:
             horizon_s = default_horizon(start, goal, limits, environment.robot, obstacles, radius + clearance, horizon_margin)
-        horizon_s = _positive(horizon_s, "horizon_s")
+        horizon_s = check_positive(horizon_s, "horizon_s")
         if num_knots is None:
-            num_knots = 100 if time_step_s is None else math.ceil(horizon_s / _positive(time_step_s, "time_step_s") - 1e-9)
+            num_knots = 100 if time_step_s is None else math.ceil(horizon_s / check_positive(time_step_s, "time_step_s") - 1e-9)
         if isinstance(num_knots, bool) or not isinstance(num_knots, (int, np.integer)) or not MIN_KNOTS <= num_knots <= MAX_KNOTS:
             raise ProblemError("num_knots", f"must be an integer in [{MIN_KNOTS}, {MAX_KNOTS}], got {num_knots!r}")
         return PlanProblem(environment=environment, start=start, goal=goal, obstacles=tuple(obstacles),
@@ -383,154 +338,3 @@ def _segment_hits_box(a: np.ndarray, b: np.ndarray, box: Box) -> bool:
         if t0 > t1:
             return False
     return True
-
-
-# ----------------------------------------------------------------------------- files
-
-_ENV_CACHE: dict[str, Environment] = {}
-
-
-def environment_from_dict(data: Mapping[str, Any], source: str = "environment") -> Environment:
-    """Environment from its YAML mapping (see ``config/environments/*.yaml``)."""
-    try:
-        robot_d = data["robot"]
-        robot = RobotModel(name=str(robot_d.get("name", data["name"])),
-                           mass=_positive(robot_d["mass"], f"{source}.robot.mass"),
-                           inertia=_vector(robot_d["inertia"], 3, f"{source}.robot.inertia"),
-                           radius=_positive(robot_d["radius"], f"{source}.robot.radius"))
-        keep_in = Box.from_corners(data["keep_in"]["min"], data["keep_in"]["max"], f"{source}.keep_in")
-        fm = data["flight_mode"]
-        limits = Limits.from_flight_mode(robot, fm["desired_vel"], fm["desired_accel"], fm["desired_omega"], fm["desired_alpha"])
-        planar = bool(data.get("planar", False))
-        return Environment(name=str(data["name"]), keep_in=keep_in, robot=robot, default_limits=limits,
-                           planar=planar, plane_z=float(data["plane_z"]) if planar else None,
-                           frame_id=str(data.get("frame_id", "world")), description=str(data.get("description", "")),
-                           sampling=dict(data.get("sampling", {})))
-    except KeyError as exc:
-        raise ProblemError(f"{source}.{exc.args[0]}", "missing") from None
-
-
-def load_environment(name_or_path: str | Path) -> Environment:
-    """Environment by name (``iss``, ``granite``) from the shipped config, or from a YAML path."""
-    key = str(name_or_path)
-    if key in _ENV_CACHE:
-        return _ENV_CACHE[key]
-    path = Path(key)
-    if not path.suffix:
-        from planner_scp.resources import config_dir
-
-        path = config_dir() / "environments" / f"{key}.yaml"
-        if not path.exists():
-            known = sorted(p.stem for p in path.parent.glob("*.yaml"))
-            raise ProblemError("environment", f"unknown environment '{key}' (known: {', '.join(known)})")
-    env = environment_from_dict(read_mapping(path, "environment"), source=path.stem)
-    _ENV_CACHE[key] = env
-    return env
-
-
-def read_mapping(path: str | Path, field_name: str) -> Mapping[str, Any]:
-    """The top-level mapping of a YAML or JSON file; ProblemError(field_name) if unreadable,
-    not UTF-8, malformed or not a mapping. Problem, environment, zone and mission files use it."""
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ProblemError(field_name, f"cannot read {path}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ProblemError(field_name, f"{path} is not a UTF-8 text file") from None
-    try:
-        if Path(path).suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            from planner_scp.yaml_load import safe_load
-
-            data = safe_load(text)
-    except Exception as exc:  # noqa: BLE001 - malformed YAML/JSON: report the parser's message
-        raise ProblemError(field_name, f"{path} is not valid {'JSON' if str(path).endswith('.json') else 'YAML'}: "
-                           f"{str(exc).splitlines()[0]}") from None
-    if not isinstance(data, Mapping):
-        raise ProblemError(field_name, f"{path} must contain a mapping at top level")
-    _check_keys(data, field_name, path)
-    return data
-
-
-def _check_keys(node: Any, where: str, path: str | Path) -> None:
-    """Every mapping key in the file is a string (YAML also allows null, numbers, lists: ``? : 1``)."""
-    if isinstance(node, Mapping):
-        for key, value in node.items():
-            if not isinstance(key, str):
-                raise ProblemError(where, f"{path}: key {key!r} is not a string")
-            _check_keys(value, f"{where}.{key}", path)
-    elif isinstance(node, list):
-        for i, value in enumerate(node):
-            _check_keys(value, f"{where}[{i}]", path)
-
-
-_PROBLEM_KEYS = {"name", "environment", "start", "goal", "obstacles", "limits", "horizon_s", "num_knots",
-                 "time_step_s", "goal_tolerance", "robot", "solver", "horizon_margin"}
-
-
-def problem_from_dict(data: Mapping[str, Any]) -> PlanProblem:
-    """Problem from the problem-file mapping (the README documents every key)."""
-    if not isinstance(data, Mapping):
-        raise ProblemError("problem", "expected a mapping")
-    unknown = set(data) - _PROBLEM_KEYS
-    if unknown:
-        raise ProblemError(min(unknown), f"unknown key (known: {', '.join(sorted(_PROBLEM_KEYS))})")
-    env = load_environment(str(data.get("environment", "iss")))
-    for key in ("start", "goal"):
-        if key not in data:
-            raise ProblemError(key, "missing")
-    start = State.parse(data["start"], "start")
-    goal_d = data["goal"]
-    if isinstance(goal_d, Mapping) and set(goal_d) - {"position", "orientation"}:
-        raise ProblemError(f"goal.{min(set(goal_d) - {'position', 'orientation'})}",
-                           "unknown key (the goal is a pose: position, orientation)")
-    goal = State.parse(goal_d, "goal")
-    obstacles_d = data.get("obstacles") or []
-    if not isinstance(obstacles_d, Sequence) or isinstance(obstacles_d, (str, bytes)):
-        raise ProblemError("obstacles", "expected a list of {min: [x,y,z], max: [x,y,z]}")
-    obstacles = []
-    for i, ob in enumerate(obstacles_d):
-        if not isinstance(ob, Mapping) or "min" not in ob or "max" not in ob:
-            raise ProblemError(f"obstacles[{i}]", "expected {min: [x, y, z], max: [x, y, z]}")
-        obstacles.append(Box.from_corners(ob["min"], ob["max"], f"obstacles[{i}]"))
-    limits = env.default_limits
-    lim_d = data.get("limits") or {}
-    if lim_d:
-        allowed = {"v_max", "w_max", "f_max", "m_max"}
-        if set(lim_d) - allowed:
-            raise ProblemError(f"limits.{min(set(lim_d) - allowed)}", f"unknown key (known: {', '.join(sorted(allowed))})")
-        limits = Limits(**{k: _positive(lim_d.get(k, getattr(limits, k)), f"limits.{k}") for k in allowed})
-    tol = data.get("goal_tolerance") or {}
-    robot_d = data.get("robot") or {}
-    if set(robot_d) - {"radius", "clearance", "mass", "inertia"}:
-        raise ProblemError(f"robot.{min(set(robot_d) - {'radius', 'clearance', 'mass', 'inertia'})}", "unknown key")
-    if "mass" in robot_d or "inertia" in robot_d:
-        robot = replace(env.robot,
-                        mass=_positive(robot_d.get("mass", env.robot.mass), "robot.mass"),
-                        inertia=_vector(robot_d.get("inertia", env.robot.inertia), 3, "robot.inertia"))
-        if np.any(robot.inertia <= 0):
-            raise ProblemError("robot.inertia", "principal moments must be positive")
-        env = replace(env, robot=robot)
-    num_knots = data.get("num_knots")
-    if num_knots is not None and (isinstance(num_knots, bool) or not isinstance(num_knots, int)):
-        raise ProblemError("num_knots", f"must be an integer, got {num_knots!r}")
-    solver = data.get("solver") or {}
-    if not isinstance(solver, Mapping):
-        raise ProblemError("solver", "expected a mapping of GustoConfig overrides")
-    from planner_scp.gusto import GustoConfig
-
-    GustoConfig().with_overrides(solver, field_prefix="solver")  # validates names and values now
-    return PlanProblem.create(
-        env, start, goal, obstacles, limits=limits,
-        horizon_s=data.get("horizon_s"), num_knots=num_knots, time_step_s=data.get("time_step_s"),
-        goal_position_tolerance=tol.get("position", 0.01), goal_attitude_tolerance=tol.get("attitude", 0.01),
-        clearance=robot_d.get("clearance", 0.05), robot_radius=robot_d.get("radius"),
-        name=str(data.get("name", "")), solver_overrides=solver,
-        horizon_margin=_positive(data.get("horizon_margin", 1.5), "horizon_margin"),
-    )
-
-
-def load_problem(path: str | Path) -> PlanProblem:
-    """Load and validate a problem file (YAML or JSON)."""
-    return problem_from_dict(read_mapping(Path(path), "problem"))

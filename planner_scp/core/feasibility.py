@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner_scp.dynamics import NX, Q, R, V, W, rk4_step
-from planner_scp.problem import PlanProblem
-from planner_scp.quaternion import angle_between
-from planner_scp.trajectory import Trajectory
+from planner_scp.core.dynamics import NX, Q, R, V, W, rk4_step
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.quaternion import angle_between
+from planner_scp.core.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

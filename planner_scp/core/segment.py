@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner_scp.dynamics import Q, R, V, W, rk4_step
-from planner_scp.problem import RobotModel
-from planner_scp.quaternion import multiply, normalize
-from planner_scp.trajectory import Trajectory
+from planner_scp.core.dynamics import Q, R, V, W, rk4_step
+from planner_scp.core.problem import RobotModel
+from planner_scp.core.quaternion import multiply, normalize
+from planner_scp.core.trajectory import Trajectory
 
 
 def rotation_vector_to_quaternion(theta: np.ndarray) -> np.ndarray:

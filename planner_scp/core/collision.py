@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner_scp.problem import Box, PlanProblem
+from planner_scp.core.problem import Box, PlanProblem
 
 _NORMALS = np.concatenate([-np.eye(3), np.eye(3)])  # faces 0..2: lo side, 3..5: hi side
 
