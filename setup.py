@@ -58,5 +58,7 @@ setup(
             "choreographer_sim = choreographer_sim.main:main",
             "mission = choreographer_sim.mission:main",
         ],
+        # the learned initial guesses register themselves into planner_scp.guesses (the core never imports them)
+        "planner_scp.guesses": ["learning = planner_scp.learning.guesses:register"],
     },
 )

@@ -49,11 +49,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from planner_scp import ros_convert as rc
-from planner_scp.gusto import plan
 from planner_scp.learning.sampler import sample_problem
 from planner_scp.node import LATCHED, LATCHED_SUB, RELIABLE, ZONES_TOPIC, plan_topic
 from planner_scp.node_logic import PlannerSettings, Zones, build_problem
 from planner_scp.ros_runtime import RosRuntime
+from planner_scp.scp.gusto import plan
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen")
 SECTION = "## Node latency benchmark (issue 4)"

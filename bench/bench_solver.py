@@ -8,7 +8,7 @@ N = 50, 100, 200 use ``--per-category`` problems (default 50), N = 800 uses ``--
 Per problem:
 
 * GuSTO ``plan(problem, GustoConfig(), initial_guess='cold')``; *solved* means status ``solved`` AND
-  an independent ``planner_scp.feasibility.check`` of the returned trajectory passes. We record SCP and
+  an independent ``planner_scp.core.feasibility.check`` of the returned trajectory passes. We record SCP and
   QP (ADMM) iterations, wall time and the time inside OSQP calls (``qp_time_s``).
 * IPOPT peer (``bench/ipopt_peer.py``, same discretisation, same cold guess) at the ``--peer-knots``
   (default 50 and 100): status, cost, wall time of the solver call, iterations, feasibility check.
@@ -62,8 +62,9 @@ from readme_sections import replace_section
 
 from planner_scp.core.feasibility import check
 from planner_scp.core.quaternion import angle_between
-from planner_scp.gusto import GustoConfig, plan
 from planner_scp.learning.sampler import CATEGORIES, sample_problem
+from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.gusto import plan
 
 SEED = 2
 ENVS = ("iss", "granite")

@@ -72,7 +72,7 @@ def hypothesis_counts(examples: int) -> dict[str, Any]:
 
     from planner_scp.core.errors import ProblemError
     from planner_scp.files.problem_file import load_problem, problem_from_dict
-    from planner_scp.gusto import GustoConfig
+    from planner_scp.scp.config import GustoConfig
 
     out: dict[str, Any] = {}
     cfg = settings(max_examples=examples, deadline=None, database=None, suppress_health_check=list(HealthCheck))
@@ -178,8 +178,9 @@ def plan_calls(n: int, seed0: int) -> dict[str, Any]:
     """``plan()`` on ``n`` sampled problems (as test_plan_never_raises_on_valid_problems)."""
     import numpy as np
 
-    from planner_scp.gusto import GustoConfig, plan
     from planner_scp.learning.sampler import CATEGORIES, sample_problem
+    from planner_scp.scp.config import GustoConfig
+    from planner_scp.scp.gusto import plan
 
     c: Counter[str] = Counter()
     for i in range(n):

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from planner_scp.files.problem_file import problem_from_dict
-from planner_scp.gusto import GustoConfig, plan
+from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.gusto import plan
 
 HERE = Path(__file__).resolve().parent
 GOALS = ([11.5, -6.5, 4.9], [10.4, -6.2, 5.2], [11.2, -8.8, 4.6])

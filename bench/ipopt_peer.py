@@ -1,6 +1,6 @@
 """Peer solver: the same Astrobee trajectory problem in CasADi + IPOPT, on GuSTO's discretisation.
 
-Same transcription as :mod:`planner_scp.qp` / :mod:`planner_scp.dynamics`:
+Same transcription as :mod:`planner_scp.qp` / :mod:`planner_scp.core.dynamics`:
 
 * variables ``X`` (N+1, 13) = (r, v, q, w) and ``U`` (N, 6) = (F, M), zero-order hold;
 * dynamics ``x_{k+1} = RK4(x_k, u_k, dt)``: one classical RK4 step of the *same* continuous model
@@ -27,7 +27,7 @@ Same transcription as :mod:`planner_scp.qp` / :mod:`planner_scp.dynamics`:
 
 The NLP is written in scaled coordinates (positions relative to the start over a length scale,
 velocities over v_max, rates over w_max, forces over F_max, moments over M_max, the cost over
-F_max^2 T), the scaling :class:`planner_scp.qp.Scaling` uses; it is an affine change of variables,
+F_max^2 T), the scaling :class:`planner_scp.core.scaling.Scaling` uses; it is an affine change of variables,
 the optimum is the same. Problem data enter as NLP parameters, so one solver object is built per
 (environment, N, number of obstacles) and reused. Initial guess: :func:`planner_scp.guesses.cold_guess`.
 """
@@ -44,9 +44,9 @@ import numpy as np
 from planner_scp.core.feasibility import check
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import conjugate, left_matrix
+from planner_scp.core.scaling import Scaling
 from planner_scp.core.trajectory import Trajectory
-from planner_scp.guesses import cold_guess
-from planner_scp.qp import Scaling
+from planner_scp.guesses.cold import cold_guess
 
 NX, NU = 13, 6
 SD_EPS = 1e-6
@@ -75,7 +75,7 @@ class PeerResult:
 
 
 def _continuous(x, u, mass: float, inertia: np.ndarray):
-    r"""The same model as planner_scp.dynamics.continuous, in CasADi symbols (x 13, u 6)."""
+    r"""The same model as planner_scp.core.dynamics.continuous, in CasADi symbols (x 13, u 6)."""
     v, q, w = x[3:6], x[6:10], x[10:13]
     wx, wy, wz = w[0], w[1], w[2]
     omega = ca.vertcat(
@@ -195,7 +195,7 @@ def _bounds(problem: PlanProblem, sc: Scaling, terminal: str) -> tuple[np.ndarra
     keep = env.keep_in
     xlo[1:, 0:3], xhi[1:, 0:3] = keep.lo + problem.robot_radius, keep.hi - problem.robot_radius
     xlo[1:, 6:10], xhi[1:, 6:10] = -1.5, 1.5  # loose box on q: keeps IPOPT away from nonsense, never active
-    if terminal == "box":  # planner_scp.qp's inscribed cube of the goal ball
+    if terminal == "box":  # planner_scp.scp.qp's inscribed cube of the goal ball
         half = problem.goal_position_tolerance / np.sqrt(3.0)
         xlo[N, 0:3] = np.maximum(xlo[N, 0:3], problem.goal.position - half)
         xhi[N, 0:3] = np.minimum(xhi[N, 0:3], problem.goal.position + half)
@@ -220,7 +220,7 @@ def _constraint_bounds(problem: PlanProblem, layout, terminal: str) -> tuple[np.
     upper = {"dyn": 0.0, "goal_pos": 1.0, "goal_att": 1.0, "speed": 1.0, "rate": 1.0, "force": 1.0, "moment": 1.0,
              "keep_out": np.inf, "goal_att_box": np.inf}
     lower = {"dyn": 0.0, "keep_out": problem.safe_distance}
-    if terminal == "box":  # planner_scp.qp's inscribed cube: each vector component within sin(tol/2)/sqrt(3)
+    if terminal == "box":  # planner_scp.scp.qp's inscribed cube: each vector component within sin(tol/2)/sqrt(3)
         upper["goal_att_box"], lower["goal_att_box"] = 1 / np.sqrt(3.0), -1 / np.sqrt(3.0)
     lbg, ubg = [], []
     for name, n in layout:
@@ -279,7 +279,7 @@ def solve(problem: PlanProblem, initial_guess: Trajectory | None = None, run_che
 
 
 def _attitude_error_check() -> None:
-    """Self-test: the symbolic attitude error matches planner_scp.quaternion (run by ``__main__``)."""
+    """Self-test: the symbolic attitude error matches planner_scp.core.quaternion (run by ``__main__``)."""
     rng = np.random.default_rng(0)
     qg = rng.normal(size=4)
     qg /= np.linalg.norm(qg)

@@ -1,6 +1,6 @@
 """The in-process 6-DOF simulator, ROS-free: plant, tracking controller, localization model.
 
-* **Plant**: the continuous rigid-body dynamics of :mod:`planner_scp.dynamics` (force in world,
+* **Plant**: the continuous rigid-body dynamics of :mod:`planner_scp.core.dynamics` (force in world,
   moment in body), integrated with one RK4 step per control period at ``rate_hz`` (62.5 Hz like
   Astrobee's GNC loop), optional white force / moment noise.
 * **Controller** (Astrobee CTL-like): PD(+I) on position and attitude around the segment's
@@ -36,7 +36,7 @@ CONTROL_RATE_HZ = 62.5
 
 def _derivative(x: list[float], f: tuple[float, float, float], m_b: tuple[float, float, float],
                 mass: float, J: tuple[float, float, float]) -> list[float]:
-    """x' = f(x, u) for one state, in plain floats (the same equations as planner_scp.dynamics.continuous,
+    """x' = f(x, u) for one state, in plain floats (the same equations as planner_scp.core.dynamics.continuous,
     written out because numpy's per-call overhead dominates for a single 13-vector)."""
     qx, qy, qz, qw = x[6], x[7], x[8], x[9]
     wx, wy, wz = x[10], x[11], x[12]

@@ -21,8 +21,8 @@ _EXPORTS = {
     "State": "planner_scp.core.problem",
     "load_environment": "planner_scp.files.environment",
     "load_problem": "planner_scp.files.problem_file",
-    "GustoConfig": "planner_scp.gusto",
-    "plan": "planner_scp.gusto",
+    "GustoConfig": "planner_scp.scp.config",
+    "plan": "planner_scp.scp.gusto",
     "PlanResult": "planner_scp.core.result",
     "PlanStatus": "planner_scp.core.result",
 }

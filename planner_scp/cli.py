@@ -35,7 +35,8 @@ def _parse_override(text: str) -> tuple[str, object]:
 
 def _cmd_solve(args: argparse.Namespace) -> int:
     from planner_scp.files.problem_file import load_problem, problem_from_dict
-    from planner_scp.gusto import GustoConfig, plan
+    from planner_scp.scp.config import GustoConfig
+    from planner_scp.scp.gusto import plan
 
     problem = load_problem(args.problem)
     if args.num_knots is not None or args.horizon is not None:

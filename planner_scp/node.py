@@ -121,7 +121,7 @@ class _Job:
 
 
 class PlannerNode(Node):
-    """Astrobee-style planner ``scp`` over :func:`planner_scp.gusto.plan` (see the module docstring)."""
+    """Astrobee-style planner ``scp`` over :func:`planner_scp.scp.gusto.plan` (see the module docstring)."""
 
     def __init__(self, node_name: str = f"planner_{PLANNER_NAME}", *, namespace: str | None = None,
                  context: Context | None = None,
@@ -157,7 +157,7 @@ class PlannerNode(Node):
         self.create_subscription(MarkerArray, ZONES_TOPIC, self._on_zones, LATCHED_SUB)
         self.create_timer(FEEDBACK_PERIOD_S, self._on_feedback_timer)
 
-        import planner_scp.gusto  # noqa: F401 - load OSQP and the solver now, not on the first goal
+        import planner_scp.scp.gusto  # noqa: F401 - load OSQP and the solver now, not on the first goal
 
         note = preload_initial_guess(self._settings.initial_guess, self._settings.model_path)  # and torch
         if note:
@@ -270,7 +270,7 @@ class PlannerNode(Node):
                         self._active = None
 
     def _solve(self, job: _Job) -> None:
-        from planner_scp.gusto import plan
+        from planner_scp.scp.gusto import plan
 
         settings, request = job.settings, job.request
         env = load_environment(settings.environment)

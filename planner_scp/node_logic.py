@@ -10,8 +10,8 @@ rules below are testable without a DDS participant:
   so that a parameter change takes effect on the next plan and never half-way through one.
 * :func:`check_request`: a plan request (``nav_msgs/Path``: poses[0] = current pose,
   poses[-1] = goal) -> the Astrobee Plan response code and a message when it is malformed.
-* :func:`build_problem`: request + settings + zones -> :class:`~planner_scp.problem.PlanProblem`.
-* :func:`response_for`: the core's :class:`~planner_scp.result.PlanStatus` -> Plan response code.
+* :func:`build_problem`: request + settings + zones -> :class:`~planner_scp.core.problem.PlanProblem`.
+* :func:`response_for`: the core's :class:`~planner_scp.core.result.PlanStatus` -> Plan response code.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from planner_scp.core.result import PlanResult, PlanStatus
 from planner_scp.files.environment import load_environment
 
 if TYPE_CHECKING:
-    from planner_scp.gusto import GustoConfig
+    from planner_scp.scp.config import GustoConfig
 
 #: Name the planner registers under (Astrobee: node ``planner_<name>``, topics ``mob/planner_<name>/plan``).
 PLANNER_NAME = "scp"
@@ -225,7 +225,7 @@ class PlannerSettings:
 
     def gusto_config(self) -> GustoConfig:
         """The GuSTO/OSQP configuration these settings ask for (gusto is imported lazily: it loads OSQP)."""
-        from planner_scp.gusto import GustoConfig
+        from planner_scp.scp.config import GustoConfig
 
         return GustoConfig().with_overrides({
             "max_iterations": self.values["max_iterations"],
@@ -475,7 +475,7 @@ def choose_initial_guess(problem: PlanProblem, kind: str, model_path: str = "") 
     if kind == "cold":
         return "cold", "cold", ""
     _limit_torch_threads()
-    from planner_scp import guesses
+    from planner_scp.guesses import resolve as guesses
 
     try:
         provider: Any = kind

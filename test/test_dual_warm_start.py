@@ -4,20 +4,22 @@ import numpy as np
 import pytest
 
 from planner_scp.core.result import PlanStatus
-from planner_scp.guesses import cold_guess
-from planner_scp.gusto import GustoConfig, _linearize, plan
-from planner_scp.qp import ConvexSubproblem
+from planner_scp.guesses.cold import cold_guess
+from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.gusto import plan
+from planner_scp.scp.linearization import linearize
+from planner_scp.scp.qp.subproblem import ConvexSubproblem
 
 
 def _solved_subproblem(problem):
     """The first subproblem of a cold plan, solved to high accuracy, and OSQP's (x, y)."""
     guess = cold_guess(problem)
-    lin = _linearize(problem, guess.x, guess.u)
+    lin = linearize(problem, guess.x, guess.u)
     cfg = GustoConfig(osqp_eps_abs=1e-9, osqp_eps_rel=1e-9, osqp_max_iter=200000)
     qp = ConvexSubproblem(problem, lin, cfg.trust_region_init, cfg.penalty_init, cfg.osqp_settings())
     qp.warm_start_from(guess.x, guess.u, estimate_duals=False)
     qp.solve()
-    res = qp.solver.solve(raise_error=False)
+    res = qp.workspace.solver.solve(raise_error=False)
     return qp, res.x, res.y
 
 
@@ -27,8 +29,8 @@ def test_estimate_at_the_qp_optimum_recovers_its_multipliers(name, request):
     qp, z, y_osqp = _solved_subproblem(problem)
     y = qp.estimate_duals(z)
     # stationarity P z + q + A^T y = 0 holds as well as with OSQP's own multipliers
-    a = qp._matrix()
-    grad = qp.P @ z + qp.q
+    a = qp.matrix()
+    grad = qp.values.P @ z + qp.values.q
     res_est = np.linalg.norm(grad + a.T @ y)
     res_osqp = np.linalg.norm(grad + a.T @ y_osqp)
     assert res_est <= max(10 * res_osqp, 1e-6 * np.linalg.norm(grad))
@@ -36,7 +38,7 @@ def test_estimate_at_the_qp_optimum_recovers_its_multipliers(name, request):
     assert np.linalg.norm(a.T @ (y - y_osqp)) <= 1e-4 * max(np.linalg.norm(a.T @ y_osqp), 1.0)
     # signs follow OSQP's convention: y >= 0 only at an upper bound, y <= 0 only at a lower one
     az = a @ z
-    assert np.all(y[az < qp.u - 1e-3] <= 1e-9) and np.all(y[az > qp.l + 1e-3] >= -1e-9)
+    assert np.all(y[az < qp.values.u - 1e-3] <= 1e-9) and np.all(y[az > qp.values.l + 1e-3] >= -1e-9)
 
 
 def test_estimate_of_a_point_that_is_not_finite_falls_back_to_zero(iss_translation):

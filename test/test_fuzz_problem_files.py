@@ -104,8 +104,9 @@ def test_json_and_yaml_give_the_same_problem(tmp_path):
 def test_plan_never_raises_on_valid_problems(seed):
     """Whatever the sampled problem, plan() returns a result with a known status and finite numbers."""
     from planner_scp.core.result import PlanStatus
-    from planner_scp.gusto import GustoConfig, plan
     from planner_scp.learning.sampler import CATEGORIES, sample_problem
+    from planner_scp.scp.config import GustoConfig
+    from planner_scp.scp.gusto import plan
 
     rng = np.random.default_rng(seed)
     env = ["iss", "granite"][int(rng.integers(2))]
@@ -120,7 +121,7 @@ def test_plan_never_raises_on_valid_problems(seed):
 @given(st.dictionaries(st.sampled_from(["max_iterations", "rho_0", "rho_1", "beta_fail", "penalty_init", "osqp_eps_abs",
                                         "osqp_polish", "time_limit_s", "nonsense"]), junk, max_size=3))
 def test_solver_overrides_validate(overrides):
-    from planner_scp.gusto import GustoConfig
+    from planner_scp.scp.config import GustoConfig
 
     try:
         cfg = GustoConfig().with_overrides(overrides, field_prefix="solver")

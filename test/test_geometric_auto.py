@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from conftest import make_problem
 
-from planner_scp.auto_guess import candidates, is_convex, score
 from planner_scp.core.dynamics import discretize
 from planner_scp.core.quaternion import from_axis_angle
-from planner_scp.geometric import geometric_guess, segment_is_free, waypoints
-from planner_scp.guesses import cold_guess
-from planner_scp.gusto import plan
+from planner_scp.guesses.auto import candidates, is_convex, score
+from planner_scp.guesses.cold import cold_guess
+from planner_scp.guesses.geometric import geometric_guess, segment_is_free, waypoints
+from planner_scp.scp.gusto import plan
 
 
 def test_straight_line_when_free_and_dynamically_consistent(iss_rotation):
@@ -68,7 +68,7 @@ def test_auto_takes_the_cold_guess_on_a_convex_problem(iss_translation, iss_rota
 
 
 def test_auto_takes_the_cold_guess_when_the_straight_line_clears_the_boxes_and_barely_turns(iss):
-    from planner_scp.auto_guess import NEAR_CONVEX_ROTATION, cold_suffices
+    from planner_scp.guesses.auto import NEAR_CONVEX_ROTATION, cold_suffices
 
     start, goal = [10.9, -8.0, 4.85], [10.9, -6.0, 4.85]
     aside = [([11.3, -7.2, 4.6], [11.6, -6.8, 5.1])]  # 0.4 m off the line: clear by more than the safe distance
@@ -85,7 +85,7 @@ def test_auto_takes_the_cold_guess_when_the_straight_line_clears_the_boxes_and_b
 
 
 def test_pushed_path_keeps_the_line_and_leaves_the_box_through_one_face(iss, iss_rotation):
-    from planner_scp.geometric import PUSH_MARGIN, pushed_guess, pushed_waypoints
+    from planner_scp.guesses.geometric import PUSH_MARGIN, pushed_guess, pushed_waypoints
 
     assert pushed_waypoints(iss_rotation) is None and pushed_guess(iss_rotation) is None  # a clear line: nothing to push
     # the line x = 10.9 crosses the box off-centre: its +x face (10.95 + margin) needs the least push
@@ -104,7 +104,7 @@ def test_pushed_path_keeps_the_line_and_leaves_the_box_through_one_face(iss, iss
 
 
 def test_pushed_path_on_the_table_stays_on_the_table(granite):
-    from planner_scp.geometric import pushed_guess
+    from planner_scp.guesses.geometric import pushed_guess
 
     pb = make_problem(granite, [0.64, -0.3, -0.675], [-0.2, 0.3, -0.675],
                       obstacles=[([0.14, -0.21, -2.0], [0.24, 0.09, 0.0])], num_knots=40)

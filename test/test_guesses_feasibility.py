@@ -5,8 +5,8 @@ import numpy as np
 from planner_scp.core.feasibility import check
 from planner_scp.core.quaternion import angle_between
 from planner_scp.core.trajectory import Trajectory
-from planner_scp.guesses import cold_guess
-from planner_scp.gusto import plan
+from planner_scp.guesses.cold import cold_guess
+from planner_scp.scp.gusto import plan
 
 
 def test_cold_guess_is_straight_line_with_slerp(iss_rotation):

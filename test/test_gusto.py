@@ -11,8 +11,9 @@ from independent_check import assert_feasible
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.quaternion import from_axis_angle, yaw_quaternion
 from planner_scp.core.result import PlanStatus
-from planner_scp.gusto import GustoConfig, plan
-from planner_scp.qp import ConvexSubproblem
+from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.gusto import plan
+from planner_scp.scp.qp.subproblem import ConvexSubproblem
 
 
 def _run(problem, **cfg):
@@ -71,8 +72,8 @@ def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle):
     original = ConvexSubproblem.update
 
     def spy(self, lin, delta, omega, **kwargs):
-        holder.setdefault("nnz", set()).add(self.vals.size)
-        holder["perm_id"] = id(self.perm)
+        holder.setdefault("nnz", set()).add(self.values.vals.size)
+        holder.setdefault("arrays", set()).add((id(self.layout), id(self.values.vals)))
         return original(self, lin, delta, omega, **kwargs)
 
     ConvexSubproblem.update = spy
@@ -81,6 +82,7 @@ def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle):
     finally:
         ConvexSubproblem.update = original
     assert res.solved and len(holder["nnz"]) == 1
+    assert len(holder["arrays"]) == 1  # one layout and one value array, rewritten in place
 
 
 @pytest.mark.parametrize("name", ["iss_translation", "iss_rotation", "iss_obstacle"])

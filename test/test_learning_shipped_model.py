@@ -29,8 +29,8 @@ def test_shipped_model_files_are_plain_tensors_and_documented():
 
 def test_nn_guess_fits_any_grid_and_converges():
     from planner_scp.core.quaternion import angle_between
-    from planner_scp.gusto import plan
     from planner_scp.learning.warm_start import load_cached, nn_guess
+    from planner_scp.scp.gusto import plan
 
     model = load_cached()
     import torch
@@ -59,7 +59,7 @@ def test_nn_guess_fits_any_grid_and_converges():
 
 
 def test_granite_and_obstacle_warm_starts_converge():
-    from planner_scp.gusto import plan
+    from planner_scp.scp.gusto import plan
 
     for env, cat in (("granite", "Trans+RotOnly"), ("iss", "Obs_Seen")):
         p = sample_problem(env, cat, 31337, 1, num_knots=30).problem

@@ -15,8 +15,8 @@ from planner_scp.core.result import PlanResult, PlanStatus
 from planner_scp.core.segment import Segment
 from planner_scp.files.environment import load_environment
 from planner_scp.files.resources import config_dir
-from planner_scp.gusto import plan
 from planner_scp.node_logic import GoalId, PlanRequest, PlanResponse, PoseIn, Zones
+from planner_scp.scp.gusto import plan
 
 START = PoseIn((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
 GOAL = PoseIn((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
@@ -148,12 +148,13 @@ def test_response_codes_never_report_a_failure_as_zero():
 def test_cold_guess_passes_through_and_a_missing_learned_guess_falls_back(monkeypatch):
     p = nl.build_problem(request(START, GOAL), nl.PlannerSettings.from_parameters({"num_knots": 20}), Zones())
     assert nl.choose_initial_guess(p, "cold") == ("cold", "cold", "")
-    from planner_scp import guesses
+    from planner_scp.guesses import registry
 
     def broken(problem):
         raise FileNotFoundError("model.pt")
 
-    monkeypatch.setitem(guesses._PROVIDERS, "nn", broken)
+    registry.load_plugins()
+    monkeypatch.setitem(registry._PROVIDERS, "nn", broken)
     guess, kind, note = nl.choose_initial_guess(p, "nn")
     assert guess == "cold" and kind == "cold" and "FileNotFoundError" in note
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from planner_scp import auto_guess
+from planner_scp.guesses import auto as auto_guess
 from planner_scp.learning import ood
 from planner_scp.learning.features import encode
 from planner_scp.learning.sampler import sample_set

@@ -121,7 +121,7 @@ def test_short_training_run_reduces_validation_loss():
 
 @pytest.mark.skipif(not SHIPPED.with_suffix(".pt").exists(), reason="no shipped obstacle-set model")
 def test_shipped_set_model_warm_start_converges_on_two_obstacles():
-    from planner_scp.gusto import plan
+    from planner_scp.scp.gusto import plan
 
     meta = yaml.safe_load(SHIPPED.with_suffix(".json").read_text())
     assert meta["architecture"]["class"] == "ObstacleSetNet" and meta["dataset"]["manifest_sha256"]

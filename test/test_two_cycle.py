@@ -3,9 +3,10 @@
 import numpy as np
 
 from planner_scp.core.result import PlanStatus
-from planner_scp.geometric import pushed_guess
-from planner_scp.gusto import GustoConfig, _is_two_cycle, plan
+from planner_scp.guesses.geometric import pushed_guess
 from planner_scp.learning.sampler import sample_problem
+from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.gusto import _is_two_cycle, plan
 
 
 def test_two_cycle_is_a_small_step_back_to_the_iterate_before_last():

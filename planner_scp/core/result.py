@@ -27,7 +27,7 @@ class PlanStatus(str, Enum):
 
 @dataclass(frozen=True)
 class IterationRecord:
-    """One GuSTO iteration, as passed to the ``callback`` of :func:`planner_scp.gusto.plan`."""
+    """One GuSTO iteration, as passed to the ``callback`` of :func:`planner_scp.scp.gusto.plan`."""
 
     iteration: int
     accepted: bool

@@ -17,6 +17,7 @@ from planner_scp.core.errors import ProblemError, check_positive, check_vector
 from planner_scp.core.problem import Box, Limits, PlanProblem, State
 from planner_scp.files.environment import load_environment
 from planner_scp.files.mapping import read_mapping
+from planner_scp.scp.config import GustoConfig
 
 _PROBLEM_KEYS = {"name", "environment", "start", "goal", "obstacles", "limits", "horizon_s", "num_knots",
                  "time_step_s", "goal_tolerance", "robot", "solver", "horizon_margin"}
@@ -71,8 +72,6 @@ def problem_from_dict(data: Mapping[str, Any]) -> PlanProblem:
     solver = data.get("solver") or {}
     if not isinstance(solver, Mapping):
         raise ProblemError("solver", "expected a mapping of GustoConfig overrides")
-    from planner_scp.gusto import GustoConfig
-
     GustoConfig().with_overrides(solver, field_prefix="solver")  # validates names and values now
     return PlanProblem.create(
         env, start, goal, obstacles, limits=limits,

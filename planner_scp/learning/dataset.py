@@ -123,9 +123,10 @@ def solve_shard(task: ShardTask, seed: int, num_knots: int, solver: dict[str, An
     Runs in a worker (loky process or Dask worker): everything it needs is in its arguments,
     and the problems are re-created from their seeds, so nothing large travels to the worker.
     """
-    from planner_scp.gusto import GustoConfig, plan
     from planner_scp.learning.features import encode
     from planner_scp.learning.sampler import sample_problem
+    from planner_scp.scp.config import GustoConfig
+    from planner_scp.scp.gusto import plan
 
     config = GustoConfig().with_overrides(solver, field_prefix="solver")
     n, K = task.size, num_knots
@@ -220,8 +221,8 @@ def _git_commit() -> str | None:
 def build_manifest(spec: DatasetSpec) -> dict[str, Any]:
     """The manifest of a dataset: everything needed to regenerate or interpret it."""
     from planner_scp.files.environment import load_environment
-    from planner_scp.gusto import GustoConfig
     from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE
+    from planner_scp.scp.config import GustoConfig
 
     envs = sorted({env for env, _, _ in spec.plan})
     sampler = {}

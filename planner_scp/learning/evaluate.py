@@ -18,7 +18,7 @@ training set does not use) the same worker solves, in turn:
 * ``prior``  (optional) the analytic rest-to-rest guess the network's output is a residual on
   (:func:`planner_scp.learning.targets.prior_coefficients`), replayed the same way: what the
   network adds beyond it is the gap prior -> warm;
-* ``auto``   (optional, issue 6) the ``auto`` guess (:mod:`planner_scp.auto_guess`: the best-scoring
+* ``auto``   (optional, issue 6) the ``auto`` guess (:mod:`planner_scp.guesses.auto`: the best-scoring
   of the network's guess, the geometric path and the straight line), with the same model as
   ``warm``; the row records which candidate it chose;
 * ``nn_set`` (optional, issue 6) the shipped obstacle-set model's guess
@@ -127,7 +127,7 @@ class EvalReport:
 # ----------------------------------------------------------------------------- solving (workers)
 
 def _run(problem, config, guess) -> dict[str, Any]:
-    from planner_scp.gusto import plan
+    from planner_scp.scp.gusto import plan
 
     res = plan(problem, config, initial_guess=guess)
     return {"status": res.status.value, "cost": float(res.cost) if math.isfinite(res.cost) else None,
@@ -138,12 +138,12 @@ def _run(problem, config, guess) -> dict[str, Any]:
 
 def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
     """Solve every problem of ``task`` with each method; one row per problem."""
-    from planner_scp.gusto import GustoConfig
     from planner_scp.learning import polyfit
     from planner_scp.learning.features import encode
     from planner_scp.learning.sampler import sample_problem
     from planner_scp.learning.targets import prior_coefficients, to_normalised
     from planner_scp.learning.warm_start import load_cached, predict, provider, trajectory_from_coefficients
+    from planner_scp.scp.config import GustoConfig
 
     solver = GustoConfig().with_overrides(config.solver, field_prefix="solver")
     model = load_cached(config.model)
@@ -566,8 +566,8 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
     directory = Path(directory)
     (directory / "rows").mkdir(parents=True, exist_ok=True)
     meta = _model_meta(config)
-    from planner_scp.gusto import GustoConfig
     from planner_scp.learning.dataset import _git_commit
+    from planner_scp.scp.config import GustoConfig
 
     settings = {"config": asdict(config), **meta, "git_commit": _git_commit(), "solver_dirty": _solver_dirty(),
                 "code_sha256": code_fingerprint(),

@@ -56,7 +56,7 @@ BOX_NAMES = ("cx", "cy", "cz", "sx", "sy", "sz")
 TOKEN_NAMES = ("cx", "cy", "cz", "sx", "sy", "sz", "cx-r0x", "cy-r0y", "cz-r0z", "along", "off_line",
                "segment_sd", "length")
 NUM_TOKEN = len(TOKEN_NAMES)
-MAX_OBSTACLES = 64  # as planner_scp.problem.MAX_OBSTACLES
+MAX_OBSTACLES = 64  # as planner_scp.core.problem.MAX_OBSTACLES
 _SEGMENT_SAMPLES = 17
 
 

@@ -41,7 +41,6 @@ from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import normalize
 from planner_scp.core.trajectory import Trajectory
 from planner_scp.files.resources import models_dir
-from planner_scp.guesses import register_guess
 from planner_scp.learning import polyfit
 from planner_scp.learning.model import WarmStartModel, load_model
 from planner_scp.learning.targets import from_normalised
@@ -171,7 +170,7 @@ def predict(problem: PlanProblem, model: WarmStartModel | SetWarmStartModel | No
 
 
 def nn_guess(problem: PlanProblem) -> Trajectory:
-    """Initial-guess provider ``nn`` (registered with :func:`planner_scp.guesses.register_guess`)."""
+    """Initial-guess provider ``nn`` (registered by :mod:`planner_scp.learning.guesses`)."""
     return predict(problem)
 
 
@@ -190,7 +189,7 @@ def provider_for(path: str | Path, name: str = "nn") -> Callable[[PlanProblem], 
 
 
 def learned_candidate(problem: PlanProblem, model_path: str | Path | None = None) -> Trajectory | None:
-    """The network's guess as one candidate of ``auto`` (:mod:`planner_scp.auto_guess`).
+    """The network's guess as one candidate of ``auto`` (:mod:`planner_scp.guesses.auto`).
 
     ``None`` when no model can be loaded or the prediction is not finite, so ``auto`` simply
     goes on without it. The model is ``model_path``, else the one :func:`provider` made active
@@ -218,7 +217,7 @@ def provider(kind: str, model_path: str | Path | None = None) -> Callable[[PlanP
         return nn_guess if kind == "nn" else nn_set_guess
     if kind == "auto":
         def auto_with_model(problem: PlanProblem):
-            from planner_scp.auto_guess import auto_guess
+            from planner_scp.guesses.auto import auto_guess
 
             token = _ACTIVE_MODEL.set(str(model_path) if model_path else None)
             try:
@@ -230,6 +229,3 @@ def provider(kind: str, model_path: str | Path | None = None) -> Callable[[PlanP
         return auto_with_model
     raise ValueError(f"no learned provider for initial guess kind {kind!r} (known: nn, nn_set, auto)")
 
-
-register_guess("nn", nn_guess)
-register_guess("nn_set", nn_set_guess)

@@ -1,9 +1,9 @@
 """The ``auto`` initial guess: score several candidates cheaply before the first QP, start from the best.
 
-Candidates: the learned warm start (``nn``, when a model is available and its input is not
-out-of-distribution by :mod:`planner_scp.learning.ood`), the geometric path around the obstacles,
-the straight line pushed out of the boxes (``pushed``, where it crosses one) and the cold straight
-line.
+Candidates: the straight line (``cold``), the geometric path around the obstacles, the straight line
+pushed out of the boxes (``pushed``, where it crosses one), and whatever the registry offers
+(:func:`~planner_scp.guesses.registry.candidate_sources`: the learning room's network guess ``nn``,
+when a model is available and its input is not out of distribution; it goes first, so it wins ties).
 Each is scored on what makes GuSTO's first iterations expensive, all in the QP's scaled units:
 
 * collision depth: summed keep-out violation ``max(d_safe - sd, 0)`` over knots and boxes;
@@ -19,16 +19,12 @@ Except where the straight line already does (:func:`cold_suffices`): on a *conve
 keep-out box and no attitude change beyond the goal tolerance) translation is linear and the cold
 guess's attitude (constant, at rest) is exactly the optimal one, so the first subproblem
 linearised at the cold guess *is* the problem. Every guess then converges in the same two SCP
-iterations and differs only in where ADMM starts; measured over 200 such problems the cold start
-is as good as any other (N = 40: cold 629 QP iterations, network 651, cubic fit of the solution
-646; ``bench/learning/n40-duals``) and any other pick is worse than cold on a third to a half of
-the instances. The same holds nearly when the boxes leave the straight line clear (by the safe
-distance) and the attitude turns by less than ``NEAR_CONVEX_ROTATION``: the keep-out rows are
-inactive at the cold guess and the attitude's linearisation error is small. On the validation
-seed (``bench/results/auto_selector_data.json``) taking cold there too cut the share of instances
-more than 5 % worse than cold on granite's obstacle and rotation sets from 8 % to 0-4 %, for at
-most 3 points of mean gain; 0.3 rad fixed two of the three sets, 0.5 rad all three, 0.8-1.5 rad
-nothing more. ``auto`` takes the cold guess in both cases.
+iterations and differs only in where ADMM starts, and measured over such problems the cold start
+is as good as any other while any other pick is often worse (docs/benchmarks.md). The same holds
+nearly when the boxes leave the straight line clear (by the safe distance) and the attitude turns
+by less than ``NEAR_CONVEX_ROTATION``: the keep-out rows are inactive at the cold guess and the
+attitude's linearisation error is small; the threshold was chosen on the validation seed
+(``bench/results/auto_selector_data.json``). ``auto`` takes the cold guess in both cases.
 """
 
 from __future__ import annotations
@@ -40,8 +36,11 @@ import numpy as np
 from planner_scp.core.dynamics import R, V, W, discretize
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import angle_between
+from planner_scp.core.scaling import Scaling
 from planner_scp.core.trajectory import Trajectory
-from planner_scp.qp import Scaling
+from planner_scp.guesses.cold import cold_guess
+from planner_scp.guesses.geometric import geometric_guess, pushed_guess
+from planner_scp.guesses.registry import candidate_sources
 
 COLLISION_WEIGHT = 20.0
 COST_WEIGHT = 0.1
@@ -80,27 +79,16 @@ def score(problem: PlanProblem, traj: Trajectory, kind: str) -> CandidateScore:
 
 
 def candidates(problem: PlanProblem, cold: Trajectory | None = None) -> list[tuple[str, Trajectory]]:
-    """The candidate guesses available for ``problem`` (the learned one only when usable);
+    """The candidate guesses available for ``problem`` (a registered one only where it offers a guess);
     ``cold``: the problem's cold guess, when the caller has built it already."""
-    from planner_scp.geometric import geometric_guess, pushed_guess
-    from planner_scp.guesses import cold_guess
-
     out = [("cold", cold_guess(problem) if cold is None else cold), ("geometric", geometric_guess(problem))]
     pushed = pushed_guess(problem)
     if pushed is not None:
         out.append(("pushed", pushed))
-    try:
-        from planner_scp.learning.warm_start import learned_candidate
-    except ImportError:
-        return out
-    from planner_scp.learning.ood import default_detector
-
-    detector = default_detector()
-    if detector is not None and detector.is_ood(problem):
-        return out  # the network was not trained for this input: its guess is not a candidate
-    learned = learned_candidate(problem)
-    if learned is not None:
-        out.insert(0, ("nn", learned))
+    for kind, source in candidate_sources():
+        traj = source(problem)
+        if traj is not None:
+            out.insert(0, (kind, traj))
     return out
 
 
@@ -116,8 +104,6 @@ def cold_suffices(problem: PlanProblem, cold: Trajectory | None = None) -> bool:
     if _rotation(problem) >= NEAR_CONVEX_ROTATION:
         return False
     if cold is None:
-        from planner_scp.guesses import cold_guess
-
         cold = cold_guess(problem)
     return score(problem, cold, "cold").collision == 0.0
 
@@ -128,8 +114,6 @@ def _rotation(problem: PlanProblem) -> float:
 
 def auto_guess(problem: PlanProblem) -> tuple[Trajectory, str]:
     """The best-scoring candidate and ``auto:<kind>`` (the cold guess where :func:`cold_suffices`)."""
-    from planner_scp.guesses import cold_guess
-
     cold = cold_guess(problem)
     if cold_suffices(problem, cold):
         return cold, "auto:cold"

@@ -1,0 +1,46 @@
+"""Initial guesses (reference trajectories) for GuSTO's first linearisation, by kind.
+
+Built in: ``cold`` (:mod:`~planner_scp.guesses.cold`: the straight line from start to goal with
+slerped attitude, zero velocity, rate and controls, Astrobee's flight initialisation), ``geometric``
+(:mod:`~planner_scp.guesses.geometric`: a collision-free path, time-parametrised) and ``auto``
+(:mod:`~planner_scp.guesses.auto`: the best-scoring of the candidates). Further kinds (the learned
+``nn`` and ``nn_set``) come from the registry (:mod:`~planner_scp.guesses.registry`).
+"""
+
+from __future__ import annotations
+
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.trajectory import Trajectory
+from planner_scp.guesses.auto import auto_guess
+from planner_scp.guesses.cold import cold_guess
+from planner_scp.guesses.geometric import geometric_guess
+from planner_scp.guesses.registry import GuessProvider, registered_kinds, registered_provider
+
+BUILTIN: dict[str, GuessProvider] = {"cold": cold_guess, "geometric": geometric_guess, "auto": auto_guess}
+
+
+def available_guesses() -> list[str]:
+    """Every kind ``plan(..., initial_guess=kind)`` accepts here."""
+    return sorted(set(BUILTIN) | set(registered_kinds()))
+
+
+def resolve_guess(initial_guess: str | Trajectory | GuessProvider, problem: PlanProblem) -> tuple[Trajectory, str]:
+    """The reference trajectory to start from and the name of its kind."""
+    if isinstance(initial_guess, Trajectory):
+        traj, kind = initial_guess, "given"
+    elif callable(initial_guess):
+        traj, kind = initial_guess(problem), getattr(initial_guess, "__name__", "custom")
+    else:
+        kind = str(initial_guess)
+        provider = BUILTIN.get(kind) or registered_provider(kind)
+        if provider is None:
+            raise ProblemError("initial_guess", f"unknown initial guess '{kind}' (known: {', '.join(available_guesses())})")
+        traj = provider(problem)
+    if isinstance(traj, tuple):
+        traj, kind = traj
+    if traj.num_knots != problem.num_knots:
+        raise ProblemError("initial_guess", f"guess has N = {traj.num_knots} intervals, the problem N = {problem.num_knots}")
+    if not traj.is_finite():
+        raise ProblemError("initial_guess", "guess contains NaN or infinite values")
+    return traj, kind

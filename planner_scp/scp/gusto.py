@@ -1,0 +1,384 @@
+"""GuSTO (paper Algorithm 1) over the OSQP subproblem of :mod:`planner_scp.scp.qp`.
+
+Each iteration solves the convexified problem about the reference, then:
+
+* trust-region test ``max_k |x_k - xr_k|_inf <= Delta`` (scaled state, the norm the QP uses);
+  violated -> reject, ``omega <- gamma_fail omega``;
+* model-accuracy ratio ``rho`` (below); ``rho > rho_1`` -> reject, ``Delta <- beta_fail Delta``;
+* otherwise accept; ``Delta <- min(beta_succ Delta, Delta_0)`` if ``rho < rho_0``;
+  ``omega <- omega_0`` if the true keep-out violation ``g_bar <= eps``, else ``gamma_fail omega``;
+* ``omega > omega_max`` -> failure.
+
+Converged when an accepted candidate with ``g_bar <= eps`` passes the independent feasibility
+check and either its step is below ``convergence_tolerance`` or (flat optimum, e.g. nearly free
+moments, or QPs that stop at OSQP's iteration cap at large N) its cost changed by less
+than ``cost_tolerance`` relative to the previous accepted iterate while its summed true-dynamics
+defect ``sum_k |psi(x_k,u_k) - x_{k+1}|`` (a bound on what an open-loop rollout drifts) is below
+``dynamics_tolerance``. When accepted iterates start alternating between two points (a small step
+that lands back by the iterate before last: QP solutions at OSQP's 1e-4 too inexact to resolve the
+step), OSQP's tolerances are divided by 10, down to ``osqp_eps_min``; outside the paper's
+algorithm, which assumes exact subproblem solutions.
+
+Model-accuracy ratio (GuSTO, Bonalli et al. 2019, eq. 5, on the discrete model)::
+
+    rho = (sum_k |psi(x_k,u_k) - psi_lin(x_k,u_k)| + omega max(P(x) - P_lin(x), 0))
+          / (sum_k |Ad_k dx_k + Bd_k du_k| + J(u) + omega P_lin(x))
+
+where ``psi_lin = psi(xr_k,ur_k) + Ad_k dx_k + Bd_k du_k`` with ``dx = x - xr``, ``du = u - ur``
+
+with ``P`` the keep-out penalty sum ``sum max(d_safe - sd, 0) / 0.1 m`` (true and linearised), the
+rest in scaled units. The keep-out term counts only where the truth is *worse* than the model: the
+linearisation of :mod:`planner_scp.core.collision` under-estimates the signed distance everywhere,
+so a candidate that turns out clearer of an obstacle than predicted is not an inaccurate
+model (rejecting it would shrink the trust region for nothing); for box keep-outs the term is
+zero and ``rho`` is the dynamics model error, the quantity the flight code measured. The true
+map is evaluated once per candidate (for ``rho``); its Jacobians only when an accepted candidate
+becomes the next reference (not for rejected or final candidates).
+
+The first QP is warm-started with the guess and, by default (``dual_warm_start``), with the
+multipliers that make the guess closest to stationary (:mod:`planner_scp.scp.qp.duals`), or, with
+``equality_start`` (the default up to ``equality_start_max_knots`` knots), from the guess's
+equality-constrained Newton point (:mod:`planner_scp.scp.qp.equality_start`: the least-effort
+trajectory that obeys the guess's linearised dynamics, with its KKT multipliers), for every guess
+alike (from warm starts only it would credit the guess with what the ADMM start does). Beyond
+``equality_start_max_knots`` the start stops paying (docs/benchmarks.md), so there the multipliers
+are estimated instead; after an accepted step (``dual_restart``) the new QP restarts from the last
+solution with its multipliers re-estimated for the new linearisation, not the previous QP's (after a
+rejection only bounds and costs change and OSQP keeps its iterate). The flight code started the first
+QP from zero duals and kept OSQP's iterate across linearisations (both flags off).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planner_scp.core.dynamics import Q, R, rk4_step
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.feasibility import FeasibilityReport, check
+from planner_scp.core.problem import PlanProblem
+from planner_scp.core.result import IterationRecord, PlanResult, PlanStatus
+from planner_scp.core.trajectory import Trajectory
+from planner_scp.guesses.resolve import resolve_guess
+from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.linearization import Linearization, linearize
+from planner_scp.scp.qp.assembly import KEEPOUT_SCALE
+from planner_scp.scp.qp.subproblem import ConvexSubproblem
+from planner_scp.scp.qp.workspace import QPSolution, QPStatus
+
+#: a 2-cycle: an accepted step under TWO_CYCLE_STEP (scaled max-norm) that lands within TWO_CYCLE_RETURN
+#: times its length of the iterate before last
+TWO_CYCLE_STEP = 0.05
+TWO_CYCLE_RETURN = 0.2
+
+
+def control_cost(problem: PlanProblem, u: np.ndarray) -> float:
+    """The objective ``sum_k u_k^T R u_k dt`` with R = I (N s^-1... units: N^2 s)."""
+    return float(np.sum(u * u) * problem.dt)
+
+
+def plan(problem: PlanProblem, config: GustoConfig | None = None, initial_guess: Any = "cold",
+         callback: Callable[[IterationRecord], None] | None = None,
+         should_stop: Callable[[], bool] | None = None) -> PlanResult:
+    """Solve ``problem`` with GuSTO from ``initial_guess`` (a kind name, a Trajectory or a provider).
+
+    ``callback`` receives an :class:`IterationRecord` after every SCP iteration; ``should_stop``
+    is polled between iterations (returning True ends the plan with status ``cancelled``).
+    Never raises on bad input: returns status ``invalid_input`` with the message instead.
+    """
+    t_start = time.perf_counter()
+    base = PlanResult(status=PlanStatus.INVALID_INPUT, message="", problem_name=problem.name,
+                      environment=problem.environment.name, limits=problem.limits.to_dict(),
+                      robot_radius=problem.robot_radius, clearance=problem.clearance,
+                      goal_tolerance={"position": problem.goal_position_tolerance,
+                                      "attitude": problem.goal_attitude_tolerance})
+    try:
+        cfg = (config or GustoConfig()).with_overrides(problem.solver_overrides, field_prefix="solver")
+        guess, guess_kind = resolve_guess(initial_guess, problem)
+    except ProblemError as exc:
+        base.message = str(exc)
+        base.solve_time_s = time.perf_counter() - t_start
+        return base
+    base.initial_guess = guess_kind
+    base.initial_trajectory = guess
+    return _gusto(problem, cfg, guess, base, callback, should_stop, t_start)
+
+
+@dataclass
+class _LoopState:
+    """What Algorithm 1 carries from one SCP iteration to the next."""
+
+    x_ref: np.ndarray  # the reference (last accepted iterate, or the guess)
+    u_ref: np.ndarray
+    lin: Linearization  # the subproblem's linearisation about it
+    delta: float  # trust region Delta
+    omega: float  # penalty weight omega
+    g_ref: float  # true keep-out violation of the reference
+    eps: tuple[float, float]  # OSQP's (eps_abs, eps_rel) now
+    qp_time: float  # wall time inside OSQP so far
+    cost_ref: float = math.nan
+    x_before: np.ndarray | None = None  # the accepted iterate before x_ref: a 2-cycle returns to it
+    accepted_any: bool = False
+    converged: bool = False
+    status: PlanStatus = PlanStatus.MAX_ITERATIONS
+    message: str = ""
+    report: FeasibilityReport | None = None  # the check of the candidate that converged (or was last checked)
+    last_report: FeasibilityReport | None = None  # a converged iterate that failed the check
+
+
+@dataclass
+class _Candidate:
+    """One subproblem solution judged against the reference (scaled step, true cost and violation)."""
+
+    x: np.ndarray
+    u: np.ndarray
+    step: float
+    cost: float
+    g_bar: float
+    violations: np.ndarray  # (N, n_obs) true keep-out violations of knots 1..N
+    rho: float = math.nan
+    psi: np.ndarray | None = None  # the true discrete map at the candidate (when rho was computed)
+
+
+def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
+           res: PlanResult) -> tuple[ConvexSubproblem, _LoopState]:
+    """The reference from the guess, the first subproblem and its warm start."""
+    x_ref = guess.x.copy()
+    x_ref[0] = problem.start.as_vector()
+    u_ref = guess.u.copy()
+    delta, omega = cfg.trust_region_init, cfg.penalty_init
+    lin = linearize(problem, x_ref, u_ref)
+    qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables)
+    equality = cfg.equality_start and problem.num_knots <= cfg.equality_start_max_knots
+    used = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
+    res.first_qp_start = "equality" if used else "guess"
+    qp_time = qp.take_osqp_time()
+    g_ref, _ = _keepout_violation(problem, x_ref[:, R])
+    state = _LoopState(x_ref=x_ref, u_ref=u_ref, lin=lin, delta=delta, omega=omega, g_ref=g_ref,
+                       eps=(cfg.osqp_eps_abs, cfg.osqp_eps_rel), qp_time=qp_time,
+                       message=f"no convergence within {cfg.max_iterations} SCP iterations")
+    return qp, state
+
+
+def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanResult,
+           callback, should_stop, t_start: float) -> PlanResult:
+    qp, st = _start(problem, cfg, guess, res)
+    xs = qp.scaling.x_scale
+    for it in range(1, cfg.max_iterations + 1):
+        if _interrupted(cfg, st, should_stop, t_start, it):
+            break
+        sol = qp.solve()
+        st.qp_time += sol.osqp_time_s
+        res.scp_iterations = it
+        res.qp_iterations += sol.iterations
+        if _qp_failed(st, sol, it):
+            _record(callback, res, it, False, "qp_failed", math.nan, st.delta, st.omega, math.nan, math.nan,
+                    math.nan, sol)
+            break
+        cand = _candidate(problem, st, sol, xs)
+        accepted = False
+        if cand.step <= st.delta * (1 + cfg.trust_region_tolerance):
+            cand.psi = rk4_step(cand.x[:-1], cand.u, problem.dt, problem.robot)  # the true map (discretize's first output)
+            cand.rho = _accuracy_ratio(problem, st.lin, cand.x, cand.u, cand.psi, cand.violations, st.omega, xs,
+                                       qp.cost_scale, cand.cost)
+            if cand.rho <= cfg.rho_1:
+                accepted = True
+                delta_used, omega_used, cost_change = _accept(cfg, st, cand, qp, xs)
+                _record(callback, res, it, True, "accepted", cand.rho, delta_used, omega_used, cand.step,
+                        cand.g_bar, cand.cost, sol)
+                if _at_optimum(cfg, cand, cost_change, xs) and _passes_check(problem, cfg, st, cand):
+                    st.converged = True
+                    break
+        if not accepted:
+            reason = "accuracy" if cand.psi is not None else "trust_region"
+            delta_used, omega_used = _reject(cfg, st, reason)
+            _record(callback, res, it, False, reason, cand.rho, delta_used, omega_used, cand.step, cand.g_bar,
+                    cand.cost, sol)
+        if st.omega > cfg.penalty_max:
+            st.status, st.message = PlanStatus.FAILED, (
+                f"penalty weight omega exceeded omega_max = {cfg.penalty_max:g} after "
+                f"{it} SCP iterations (keep-out violation {st.g_ref:.3g} m)")
+            break
+        if accepted:  # the new reference's Jacobians only now: not for rejected or final candidates
+            st.lin = linearize(problem, st.x_ref, st.u_ref)
+            qp.update(st.lin, st.delta, st.omega, estimate_duals=cfg.dual_restart)
+        else:
+            qp.update_weights(st.delta, st.omega, st.lin)
+    return _finish(problem, cfg, st, res, t_start)
+
+
+def _interrupted(cfg: GustoConfig, st: _LoopState, should_stop, t_start: float, it: int) -> bool:
+    """Cancelled, or out of time before iteration ``it`` (the state's status says which)."""
+    if should_stop is not None and should_stop():
+        st.status, st.message = PlanStatus.CANCELLED, "cancelled"
+        return True
+    if cfg.time_limit_s and time.perf_counter() - t_start > cfg.time_limit_s:
+        st.status, st.message = (PlanStatus.MAX_ITERATIONS,
+                                 f"time limit {cfg.time_limit_s:g} s reached after {it - 1} SCP iterations")
+        return True
+    return False
+
+
+def _qp_failed(st: _LoopState, sol: QPSolution, it: int) -> bool:
+    """An infeasible subproblem or an OSQP error ends the plan (the state's status says which)."""
+    if sol.status is QPStatus.INFEASIBLE:
+        st.status, st.message = PlanStatus.INFEASIBLE, (f"convex subproblem {it} is infeasible: the goal cannot be "
+                                                        "reached within the horizon under the limits and keep-in zone")
+        return True
+    if sol.status is QPStatus.ERROR:
+        st.status, st.message = PlanStatus.FAILED, f"OSQP failed on subproblem {it}"
+        return True
+    return False
+
+
+def _candidate(problem: PlanProblem, st: _LoopState, sol: QPSolution, xs: np.ndarray) -> _Candidate:
+    x, u = sol.x, sol.u
+    x[0] = problem.start.as_vector()
+    step = float(np.max(np.abs((x - st.x_ref) / xs)))
+    cost = control_cost(problem, u)
+    g_bar, viol = _keepout_violation(problem, x[1:, R])
+    return _Candidate(x=x, u=u, step=step, cost=cost, g_bar=g_bar, violations=viol)
+
+
+def _accept(cfg: GustoConfig, st: _LoopState, cand: _Candidate, qp: ConvexSubproblem,
+            xs: np.ndarray) -> tuple[float, float, float]:
+    """Algorithm 1's updates on acceptance; the candidate becomes the reference.
+
+    Returns the Delta and omega the QP was solved with and the cost change from the previous
+    accepted iterate (inf for the first). On a 2-cycle, OSQP's tolerances are tightened.
+    """
+    delta_used = st.delta
+    if cand.rho < cfg.rho_0:
+        st.delta = min(cfg.beta_succ * st.delta, cfg.trust_region_init)
+    omega_used = st.omega
+    st.omega = cfg.penalty_init if cand.g_bar <= cfg.constraint_tolerance else cfg.gamma_fail * st.omega
+    cost_change = abs(cand.cost - st.cost_ref) if st.accepted_any else math.inf
+    if st.x_before is not None and _is_two_cycle(cand.x, st.x_before, xs, cand.step) and max(st.eps) > cfg.osqp_eps_min:
+        st.eps = tuple(max(e / 10.0, min(e, cfg.osqp_eps_min)) for e in st.eps)
+        qp.set_tolerance(*st.eps)
+    st.x_before = st.x_ref
+    st.x_ref, st.u_ref, st.g_ref, st.cost_ref = cand.x, cand.u, cand.g_bar, cand.cost
+    st.accepted_any = True
+    return delta_used, omega_used, cost_change
+
+
+def _reject(cfg: GustoConfig, st: _LoopState, reason: str) -> tuple[float, float]:
+    """Algorithm 1's updates on rejection: an inaccurate model shrinks the trust region, a step outside
+    it raises the penalty. Returns the Delta and omega the QP was solved with."""
+    delta_used = st.delta
+    if reason == "accuracy":
+        st.delta = cfg.beta_fail * st.delta
+        return delta_used, st.omega
+    st.omega = cfg.gamma_fail * st.omega
+    return delta_used, st.omega / cfg.gamma_fail
+
+
+def _at_optimum(cfg: GustoConfig, cand: _Candidate, cost_change: float, xs: np.ndarray) -> bool:
+    """An accepted candidate clear of the keep-outs whose step is small or whose optimum is flat."""
+    defect = float(np.sum(np.linalg.norm((cand.psi - cand.x[1:]) / xs, axis=1)))
+    flat = cost_change <= cfg.cost_tolerance * max(cand.cost, 1e-9) and defect <= cfg.dynamics_tolerance
+    small = cand.step <= cfg.convergence_tolerance
+    return cand.g_bar <= cfg.constraint_tolerance and (small or flat)
+
+
+def _passes_check(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, cand: _Candidate) -> bool:
+    """The independent feasibility check of a converged candidate (kept in the state either way)."""
+    st.report = (check(problem, Trajectory(t=problem.times, x=unit_quaternions(cand.x), u=cand.u))
+                 if cfg.check_feasibility else None)
+    if st.report is None or st.report.feasible:
+        return True
+    st.last_report = st.report
+    return False
+
+
+def _finish(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, res: PlanResult, t_start: float) -> PlanResult:
+    """The result: the last reference as the trajectory, status and message, the final check."""
+    traj = Trajectory(t=problem.times, x=unit_quaternions(st.x_ref), u=st.u_ref)
+    res.trajectory = traj
+    res.cost = control_cost(problem, st.u_ref)
+    status, message = st.status, st.message
+    if st.converged:
+        status, message = PlanStatus.SOLVED, f"converged in {res.scp_iterations} SCP iterations"
+    elif not st.accepted_any and status is PlanStatus.MAX_ITERATIONS:
+        message += " (no subproblem solution was accepted; the trajectory is the initial guess)"
+    elif st.last_report is not None and status is PlanStatus.MAX_ITERATIONS:
+        message += f"; the converged iterate {st.last_report.summary()}"
+    if cfg.check_feasibility:
+        report = st.report
+        if report is None or not st.converged:
+            report = check(problem, traj)
+        res.violations = report.violations
+    res.status, res.message = status, message
+    res.qp_time_s = st.qp_time
+    res.solve_time_s = time.perf_counter() - t_start
+    return res
+
+
+def _keepout_violation(problem: PlanProblem, r: np.ndarray) -> tuple[float, np.ndarray]:
+    """(g_bar = max violation, violations (K, n_obs)) of the true keep-out constraints."""
+    if not problem.obstacles:
+        return 0.0, np.zeros((r.shape[0], 0))
+    v = np.stack([problem.safe_distance - box.signed_distance(r)[0] for box in problem.obstacles], axis=1)
+    v = np.maximum(v, 0.0)
+    return float(v.max()), v
+
+
+def _is_two_cycle(x: np.ndarray, x_before: np.ndarray, xs: np.ndarray, step: float) -> bool:
+    """Accepted iterates alternating between two points: QP solutions too inexact to resolve the step.
+
+    ``x`` is the new accepted iterate, ``step`` its distance from the last one, ``x_before`` the one
+    before that, ``xs`` the state scale. Seen with OSQP at eps 1e-4 (``test_two_cycle``: small steps
+    back and forth until the SCP iteration cap, where tighter QPs converge); the remedy is a tighter QP
+    tolerance, not a smaller trust region (the steps are accepted ones).
+    """
+    if step > TWO_CYCLE_STEP:
+        return False
+    back = float(np.max(np.abs((x - x_before) / xs)))
+    return back <= TWO_CYCLE_RETURN * step
+
+
+def unit_quaternions(x: np.ndarray) -> np.ndarray:
+    """States with each knot's quaternion renormalised (as the flight code does after each solve).
+
+    The QP enforces ``||q|| = 1`` only through the linearised kinematics, so an inexact ADMM solution
+    lets the norm drift; the attitude it represents is unchanged by the scaling, and because the
+    kinematics are linear in ``q`` the re-integrated motion is too.
+    """
+    out = np.array(x, dtype=float, copy=True)
+    out[:, Q] /= np.linalg.norm(out[:, Q], axis=1, keepdims=True)
+    return out
+
+
+def _accuracy_ratio(problem: PlanProblem, lin: Linearization, x: np.ndarray, u: np.ndarray, psi_true: np.ndarray,
+                    viol_true: np.ndarray, omega: float, xs: np.ndarray, cost_scale: float,
+                    cost: float) -> float:
+    dx = x[:-1] - lin.x_ref[:-1]
+    du = u - lin.u_ref
+    first_order = np.einsum("kij,kj->ki", lin.Ad, dx) + np.einsum("kij,kj->ki", lin.Bd, du)
+    defect = float(np.sum(np.linalg.norm((psi_true - lin.psi - first_order) / xs, axis=1)))
+    increment = float(np.sum(np.linalg.norm(first_order / xs, axis=1)))
+    pen_true = pen_lin = 0.0
+    if problem.obstacles:
+        sd_lin = lin.sd + np.einsum("koi,ki->ko", lin.sd_grad, x[1:, R] - lin.x_ref[1:, R])
+        pen_lin = float(np.sum(np.maximum(problem.safe_distance - sd_lin, 0.0))) / KEEPOUT_SCALE
+        pen_true = float(np.sum(viol_true)) / KEEPOUT_SCALE
+    num = defect + omega * max(pen_true - pen_lin, 0.0)
+    den = increment + cost / cost_scale + omega * pen_lin
+    if den <= 1e-12:
+        return 0.0 if num <= 1e-12 else math.inf
+    return num / den
+
+
+def _record(callback, res: PlanResult, it: int, accepted: bool, reason: str, rho: float, delta: float, omega: float,
+            step: float, g_bar: float, cost: float, sol) -> None:
+    rec = IterationRecord(iteration=it, accepted=accepted, reason=reason, rho=float(rho), trust_region=float(delta),
+                          penalty=float(omega), step=float(step), constraint_violation=float(g_bar), cost=float(cost),
+                          qp_iterations=sol.iterations, qp_status=sol.status.name.lower(), qp_time_s=sol.osqp_time_s)
+    res.history.append(rec)
+    if callback is not None:
+        callback(rec)

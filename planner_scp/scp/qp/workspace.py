@@ -1,0 +1,101 @@
+"""OSQP's workspace for one plan: set up once, updated in place, and the wall time spent inside it.
+
+OSQP 1.x: ``setup`` once, then ``update(q=, l=, u=, Ax=)`` with the same sparsity pattern,
+``warm_start(x=, y=)``, ``solve(raise_error=False)``. The time of every call is accumulated until
+:meth:`OsqpWorkspace.take_time` reports it (with the next solve, or for the plan's set-up).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+
+class QPStatus(IntEnum):
+    """Outcome of one subproblem solve, mapped from OSQP's status."""
+
+    SOLVED = 1
+    SOLVED_INACCURATE = 2
+    MAX_ITERATIONS = 3
+    INFEASIBLE = 4
+    ERROR = 5
+
+
+def map_status(status_val: int) -> QPStatus:
+    """OSQP's ``info.status_val`` -> :class:`QPStatus`."""
+    s = osqp.SolverStatus
+    if status_val == s.OSQP_SOLVED:
+        return QPStatus.SOLVED
+    if status_val == s.OSQP_SOLVED_INACCURATE:
+        return QPStatus.SOLVED_INACCURATE
+    if status_val in (s.OSQP_MAX_ITER_REACHED, s.OSQP_TIME_LIMIT_REACHED):
+        return QPStatus.MAX_ITERATIONS
+    if status_val in (s.OSQP_PRIMAL_INFEASIBLE, s.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+                      s.OSQP_DUAL_INFEASIBLE, s.OSQP_DUAL_INFEASIBLE_INACCURATE):
+        return QPStatus.INFEASIBLE
+    return QPStatus.ERROR
+
+
+@dataclass
+class QPSolution:
+    """One solved subproblem, unscaled."""
+
+    status: QPStatus
+    x: np.ndarray  # physical (N+1, 13)
+    u: np.ndarray  # physical (N, 6)
+    trust_slack: np.ndarray  # (N,), scaled units
+    obstacle_slack: np.ndarray  # (N, n_obs), units of KEEPOUT_SCALE metres
+    iterations: int
+    osqp_time_s: float  # inside OSQP since the previous solve (updates and warm starts included)
+    objective: float
+
+
+class OsqpWorkspace:
+    """The OSQP solver of one plan and the wall time spent in its calls, not yet reported."""
+
+    def __init__(self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray,
+                 u: np.ndarray, settings: dict[str, Any]) -> None:
+        self.pending_s = 0.0
+        with self._timed():
+            self.solver = osqp.OSQP()
+            self.solver.setup(P, q, A, l, u, **settings)
+
+    @contextmanager
+    def _timed(self) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.pending_s += time.perf_counter() - t0
+
+    def update(self, **values: np.ndarray) -> None:
+        """New values with the same pattern (``q``, ``l``, ``u``, ``Ax``)."""
+        with self._timed():
+            self.solver.update(**values)
+
+    def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
+        """ADMM's next start: primal ``x``, multipliers ``y``."""
+        with self._timed():
+            self.solver.warm_start(x=x, y=y)
+
+    def set_tolerance(self, eps_abs: float, eps_rel: float) -> None:
+        """Termination tolerances for the next solves (the factorisation is kept)."""
+        self.solver.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
+
+    def solve(self) -> Any:
+        """OSQP's result object of one solve."""
+        with self._timed():
+            return self.solver.solve(raise_error=False)
+
+    def take_time(self) -> float:
+        """Wall time inside OSQP since the last call (then reset to zero)."""
+        spent, self.pending_s = self.pending_s, 0.0
+        return spent
