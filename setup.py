@@ -60,5 +60,7 @@ setup(
         ],
         # the learned initial guesses register themselves into planner_scp.guesses (the core never imports them)
         "planner_scp.guesses": ["learning = planner_scp.learning.guesses:register"],
+        # choreographer_sim's subcommands of planner-scp (analyze, mission)
+        "planner_scp.cli": ["choreographer_sim = choreographer_sim.cli:register"],
     },
 )

@@ -49,7 +49,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from planner_scp import ros_convert as rc
-from planner_scp.learning.sampler import sample_problem
+from planner_scp.learning.offline.sampler import sample_problem
 from planner_scp.node import LATCHED, LATCHED_SUB, RELIABLE, ZONES_TOPIC, plan_topic
 from planner_scp.node_logic import PlannerSettings, Zones, build_problem
 from planner_scp.ros_runtime import RosRuntime

@@ -1,6 +1,6 @@
 """Solver benchmark (issue 2): GuSTO cold on a fixed seeded problem set, with the IPOPT peer side by side.
 
-Problem set: ``planner_scp.learning.sampler.sample_problem(env, category, SEED, index, N)`` for
+Problem set: ``planner_scp.learning.offline.sampler.sample_problem(env, category, SEED, index, N)`` for
 env in (iss, granite), the four categories and index 0..per_category-1 (the same start, goal and
 obstacle at every N; seed 2, which neither the training set (1) nor the learning evaluation (1000) uses).
 N = 50, 100, 200 use ``--per-category`` problems (default 50), N = 800 uses ``--n800`` (default 5).
@@ -62,7 +62,7 @@ from readme_sections import replace_section
 
 from planner_scp.core.feasibility import check
 from planner_scp.core.quaternion import angle_between
-from planner_scp.learning.sampler import CATEGORIES, sample_problem
+from planner_scp.learning.offline.sampler import CATEGORIES, sample_problem
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
 

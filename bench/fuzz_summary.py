@@ -178,7 +178,7 @@ def plan_calls(n: int, seed0: int) -> dict[str, Any]:
     """``plan()`` on ``n`` sampled problems (as test_plan_never_raises_on_valid_problems)."""
     import numpy as np
 
-    from planner_scp.learning.sampler import CATEGORIES, sample_problem
+    from planner_scp.learning.offline.sampler import CATEGORIES, sample_problem
     from planner_scp.scp.config import GustoConfig
     from planner_scp.scp.gusto import plan
 

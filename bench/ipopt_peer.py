@@ -293,7 +293,7 @@ def _attitude_error_check() -> None:
 if __name__ == "__main__":
     import argparse
 
-    from planner_scp.learning.sampler import sample_problem
+    from planner_scp.learning.offline.sampler import sample_problem
 
     ap = argparse.ArgumentParser(description="Solve one sampled problem with the IPOPT peer")
     ap.add_argument("--env", default="iss")

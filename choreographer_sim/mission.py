@@ -150,7 +150,7 @@ class MissionRunner:
             if key not in params:
                 params[key] = PLANNER_PARAMETERS[key].default
         if not params["model_path"]:
-            from planner_scp.learning.warm_start import model_path_for
+            from planner_scp.learning.runtime.warm_start import model_path_for
 
             params["model_path"] = str(model_path_for(initial_guess))
         out: dict[str, Any] = {}

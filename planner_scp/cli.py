@@ -1,36 +1,25 @@
-"""``planner-scp`` command line: ``solve`` here; other packages add subcommands.
+"""``planner-scp`` command line: ``solve`` here, the learning pipeline's subcommands, and plugins'.
 
-Subcommands from elsewhere (choreographer_sim's ``mission`` and ``analyze``, the learning
-pipeline's ``dataset``/``train``/``evaluate``) register through the ``planner_scp.cli``
-entry-point group or the built-in list below, each a function ``register(subparsers)``, so the
-core never imports them eagerly. Bad input exits with status 2 and one line naming the field.
+The learning room's ``dataset``/``train``/``evaluate``/``ood-fit`` come from
+:mod:`planner_scp.learning.offline.cli`; other packages (choreographer_sim's ``mission`` and
+``analyze``) add theirs through the ``planner_scp.cli`` entry-point group (setup.py), each a function
+``register(subparsers)``, so the planner never names them. Bad input exits with status 2 and one line
+naming the field.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
 
 from planner_scp.core.errors import ProblemError
+from planner_scp.files.yaml_load import parse_assignment
+from planner_scp.learning.offline import cli as learning_cli
 
-#: modules that add subcommands (imported lazily; a missing optional dependency only hides them)
-BUILTIN_SUBCOMMANDS = (
-    "planner_scp.learning.cli",
-    "planner_scp.learning.ood",
-    "choreographer_sim.cli",
-)
-
-
-def _parse_override(text: str) -> tuple[str, object]:
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
-    key, value = text.split("=", 1)
-    from planner_scp.files.yaml_load import safe_load
-
-    return key.strip(), safe_load(value)
+#: the entry-point group of subcommand plugins: each entry is a function ``register(subparsers)``
+PLUGIN_GROUP = "planner_scp.cli"
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
@@ -65,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--initial-guess", default="cold", help="cold | nn | nn_set | auto | geometric (default: cold)")
     solve.add_argument("--num-knots", type=int, help="override the problem's N")
     solve.add_argument("--horizon", type=float, help="override the problem's horizon (s)")
-    solve.add_argument("--set", action="append", type=_parse_override, metavar="NAME=VALUE",
+    solve.add_argument("--set", action="append", type=parse_assignment, metavar="NAME=VALUE",
                        help="GustoConfig override, e.g. --set max_iterations=10 (repeatable)")
     solve.set_defaults(func=_cmd_solve)
     for register in _registrars():
@@ -74,20 +63,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _registrars() -> list[Callable]:
-    found: list[Callable] = []
-    names = set()
-    for module in BUILTIN_SUBCOMMANDS:
+    found: list[Callable] = [learning_cli.register]
+    for ep in entry_points(group=PLUGIN_GROUP):
         try:
-            found.append(importlib.import_module(module).register)
-            names.add(module)
+            found.append(ep.load())
         except ImportError:
-            continue
-    try:
-        for ep in entry_points(group="planner_scp.cli"):
-            if ep.module not in names:
-                found.append(ep.load())
-    except Exception as exc:  # noqa: BLE001 - a broken third-party plugin must not break the core CLI
-        print(f"planner-scp: ignoring broken subcommand plugin: {exc}", file=sys.stderr)
+            continue  # a missing optional dependency only hides the plugin's subcommands
+        except Exception as exc:  # noqa: BLE001 - a broken third-party plugin must not break the core CLI
+            print(f"planner-scp: ignoring broken subcommand plugin {ep.name}: {exc}", file=sys.stderr)
     return found
 
 

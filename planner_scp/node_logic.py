@@ -451,13 +451,13 @@ def _limit_torch_threads() -> None:
 
 
 def preload_initial_guess(kind: str, model_path: str = "") -> str:
-    """Load torch and the model(s) of ``kind`` now (see :func:`planner_scp.learning.warm_start.preload`).
+    """Load torch and the model(s) of ``kind`` now (see :func:`planner_scp.learning.runtime.warm_start.preload`).
 
     Returns "" or why it failed: a failure costs nothing more than a note, since every plan falls back
     to the cold guess anyway when its learned guess is unavailable (:func:`choose_initial_guess`).
     """
     try:
-        from planner_scp.learning import warm_start
+        from planner_scp.learning.runtime import warm_start
 
         warm_start.preload(kind, model_path or None)
     except Exception as exc:  # noqa: BLE001 - the plan will say so again and use cold
@@ -480,11 +480,11 @@ def choose_initial_guess(problem: PlanProblem, kind: str, model_path: str = "") 
     try:
         provider: Any = kind
         if model_path:
-            from planner_scp.learning import warm_start  # type: ignore[attr-defined]
+            from planner_scp.learning.runtime import warm_start  # type: ignore[attr-defined]
 
             factory = getattr(warm_start, "provider", None)
             if factory is None:
-                raise ImportError("planner_scp.learning.warm_start has no provider(kind, model_path)")
+                raise ImportError("planner_scp.learning.runtime.warm_start has no provider(kind, model_path)")
             provider = factory(kind, model_path)
         traj, used = guesses.resolve_guess(provider, problem)
         return traj, used, ""

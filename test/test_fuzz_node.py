@@ -82,5 +82,6 @@ def test_fuzzed_goals_all_answered_then_node_still_plans():
         final = h.send([START, GOAL])
         st = h.status(final, timeout_s=30)
         assert st["response"] == "1"
+        wait_for(lambda: h.results(final), 10, "result of the final goal")  # another topic: may trail the status
         seg = h.results(final)[0]
         assert len(seg.points) > 2 and rc.goal_id_of(seg.header.stamp) is not None

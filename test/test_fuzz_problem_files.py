@@ -104,7 +104,7 @@ def test_json_and_yaml_give_the_same_problem(tmp_path):
 def test_plan_never_raises_on_valid_problems(seed):
     """Whatever the sampled problem, plan() returns a result with a known status and finite numbers."""
     from planner_scp.core.result import PlanStatus
-    from planner_scp.learning.sampler import CATEGORIES, sample_problem
+    from planner_scp.learning.offline.sampler import CATEGORIES, sample_problem
     from planner_scp.scp.config import GustoConfig
     from planner_scp.scp.gusto import plan
 

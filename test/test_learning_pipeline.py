@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from planner_scp.learning import dataset as ds
+from planner_scp.learning.offline import dataset as ds
 
 TINY = ds.DatasetSpec(plan=(("iss", "Trans+RotOnly", 24), ("granite", "Obs_Seen", 6)), seed=5, num_knots=8,
                       shard_size=4)
@@ -80,8 +80,8 @@ def test_dask_cluster_on_loopback(tmp_path, tiny_dataset):
 
 
 def test_training_reduces_validation_loss_and_model_round_trips(tmp_path, tiny_dataset):
-    from planner_scp.learning.model import WarmStartModel
-    from planner_scp.learning.train import TrainConfig, train
+    from planner_scp.learning.offline.train import TrainConfig, train
+    from planner_scp.learning.runtime.model import WarmStartModel
 
     settings = {"epochs": 40, "patience": 40, "batch_size": 8, "val_fraction": 0.2, "test_fraction": 0.0, "threads": 1}
     plain = train(tiny_dataset, None, TrainConfig(prior=False, **settings))  # the coefficients themselves
@@ -106,8 +106,8 @@ def test_training_reduces_validation_loss_and_model_round_trips(tmp_path, tiny_d
 
 
 def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
-    from planner_scp.learning.evaluate import EvalConfig, evaluate, load_rows
-    from planner_scp.learning.train import TrainConfig, train
+    from planner_scp.learning.offline.evaluate import EvalConfig, evaluate, load_rows
+    from planner_scp.learning.offline.train import TrainConfig, train
 
     train(tiny_dataset, tmp_path / "m", TrainConfig(epochs=3, patience=3, threads=1))
     config = EvalConfig(environments=("iss",), categories=("TransOnly", "Obs_OOD", "Obs_2"), per_category=2,
@@ -155,7 +155,7 @@ def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
 
 
 def test_evaluate_refuses_a_harder_set_outside_the_iss(tmp_path):
-    from planner_scp.learning.evaluate import EvalConfig, evaluate
+    from planner_scp.learning.offline.evaluate import EvalConfig, evaluate
 
     with pytest.raises(ValueError, match="iss environment only"):
         evaluate(tmp_path / "ev", EvalConfig(environments=("granite",), categories=("Obs_2",), per_category=1),
@@ -190,7 +190,7 @@ def test_cli_registers_subcommands():
 
 
 def test_compare_pairs_over_the_instances_the_baseline_solved():
-    from planner_scp.learning.evaluate import compare
+    from planner_scp.learning.offline.evaluate import compare
 
     def run(qp, status="solved"):
         return {"status": status, "cost": 1.0, "scp_iterations": 2, "qp_iterations": qp, "solve_time_s": 0.1}

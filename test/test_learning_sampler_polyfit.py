@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from planner_scp.core.quaternion import angle_between
-from planner_scp.learning import polyfit
-from planner_scp.learning.features import encode
-from planner_scp.learning.sampler import CATEGORIES, sample_problem
-from planner_scp.learning.targets import from_normalised, to_normalised
+from planner_scp.learning.offline.sampler import CATEGORIES, sample_problem
+from planner_scp.learning.runtime import polyfit
+from planner_scp.learning.runtime.features import encode
+from planner_scp.learning.runtime.targets import from_normalised, to_normalised
 
 
 @pytest.mark.parametrize("env_name", ["iss", "granite"])
@@ -68,7 +68,7 @@ def test_sampler_is_reproducible_and_ood_differs():
 def test_harder_sets_put_boxes_on_the_line_and_exist_on_the_iss_only():
     from planner_scp.core.errors import ProblemError
     from planner_scp.files.environment import load_environment
-    from planner_scp.learning.sampler import HARD_CATEGORIES
+    from planner_scp.learning.offline.sampler import HARD_CATEGORIES
 
     s = load_environment("iss").sampling
     smin, smax = np.asarray(s["obstacle_size_min"]), np.asarray(s["obstacle_size_max"])

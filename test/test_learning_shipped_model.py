@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from planner_scp.files.resources import models_dir
-from planner_scp.learning.sampler import sample_problem
+from planner_scp.learning.offline.sampler import sample_problem
 
 DEFAULT = models_dir() / "default"
 pytestmark = pytest.mark.skipif(not DEFAULT.with_suffix(".pt").exists(), reason="no shipped model")
@@ -29,7 +29,7 @@ def test_shipped_model_files_are_plain_tensors_and_documented():
 
 def test_nn_guess_fits_any_grid_and_converges():
     from planner_scp.core.quaternion import angle_between
-    from planner_scp.learning.warm_start import load_cached, nn_guess
+    from planner_scp.learning.runtime.warm_start import load_cached, nn_guess
     from planner_scp.scp.gusto import plan
 
     model = load_cached()
@@ -71,9 +71,9 @@ def test_granite_and_obstacle_warm_starts_converge():
 
 def test_shipped_model_is_closer_to_real_solutions_than_cold():
     """On the committed dataset sample (training data), predictions beat the straight line by far."""
-    from planner_scp.learning.dataset import load
-    from planner_scp.learning.train import build_targets, cold_errors, trajectory_errors
-    from planner_scp.learning.warm_start import load_cached
+    from planner_scp.learning.offline.dataset import load
+    from planner_scp.learning.offline.train import build_targets, cold_errors, trajectory_errors
+    from planner_scp.learning.runtime.warm_start import load_cached
 
     data = load(Path(__file__).parent / "data" / "learning_dataset_sample")
     inputs, targets = build_targets(data)

@@ -140,7 +140,7 @@ def test_unreadable_mission_and_zone_files_name_the_field(tmp_path):
 
 
 def test_a_trajectory_override_does_not_carry_over_to_the_next():
-    from planner_scp.learning.warm_start import default_model_path, default_set_model_path
+    from planner_scp.learning.runtime.warm_start import default_model_path, default_set_model_path
 
     runner = MissionRunner(load_mission(SHORT))
     first = runner._pushed({"osqp_max_iter": 500, "model_path": "runs/other", "max_iterations": 5}, "nn")

@@ -160,7 +160,7 @@ def test_cold_guess_passes_through_and_a_missing_learned_guess_falls_back(monkey
 
 
 def test_preload_loads_the_learned_model_once_and_a_broken_one_is_a_note(monkeypatch, tmp_path):
-    from planner_scp.learning import warm_start as ws
+    from planner_scp.learning.runtime import warm_start as ws
 
     loaded: list[str] = []
     real = ws.load_model

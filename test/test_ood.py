@@ -3,9 +3,10 @@
 import numpy as np
 
 from planner_scp.guesses import auto as auto_guess
-from planner_scp.learning import ood
-from planner_scp.learning.features import encode
-from planner_scp.learning.sampler import sample_set
+from planner_scp.learning.offline.ood_fit import fit_per_environment
+from planner_scp.learning.offline.sampler import sample_set
+from planner_scp.learning.runtime import ood
+from planner_scp.learning.runtime.features import encode
 
 
 def _features(env, cat, n, seed):
@@ -14,7 +15,7 @@ def _features(env, cat, n, seed):
 
 def test_calibrated_threshold_flags_ood_obstacles_not_training_ones(tmp_path):
     train = _features("iss", "Obs_Seen", 400, 1)
-    dets = ood.fit_per_environment(train, np.array(["iss"] * len(train)), quantile=0.95)
+    dets = fit_per_environment(train, np.array(["iss"] * len(train)), quantile=0.95)
     dets.save(tmp_path / "d.npz")
     again = ood.OODDetectorSet.load(tmp_path / "d.npz")
     det = again.detectors["iss"]

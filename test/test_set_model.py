@@ -12,10 +12,12 @@ import yaml
 from planner_scp.core.problem import Box, PlanProblem, State
 from planner_scp.files.environment import load_environment
 from planner_scp.files.resources import models_dir
-from planner_scp.learning import polyfit
-from planner_scp.learning.model import WarmStartModel, load_model
-from planner_scp.learning.sampler import sample_problem
-from planner_scp.learning.set_model import (
+from planner_scp.learning.offline.sampler import sample_problem
+from planner_scp.learning.offline.train import TrainConfig, fit_model, split_indices
+from planner_scp.learning.runtime import polyfit
+from planner_scp.learning.runtime.loader import load_model
+from planner_scp.learning.runtime.model import WarmStartModel
+from planner_scp.learning.runtime.set_model import (
     NUM_POSE,
     ObstacleSetNet,
     SetNetConfig,
@@ -24,8 +26,7 @@ from planner_scp.learning.set_model import (
     fit_normalisation,
     pack,
 )
-from planner_scp.learning.targets import prior_coefficients
-from planner_scp.learning.train import TrainConfig, fit_model, split_indices
+from planner_scp.learning.runtime.targets import prior_coefficients
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = models_dir() / "obstacle_set"
@@ -131,7 +132,7 @@ def test_shipped_set_model_warm_start_converges_on_two_obstacles():
     assert result.solved, result.message
     assert result.initial_guess == "nn_set"
     # any model file behind `nn` (model_path): the set model through the generic provider
-    from planner_scp.learning.warm_start import provider
+    from planner_scp.learning.runtime.warm_start import provider
 
     traj = provider("nn", str(SHIPPED))(problem)
     assert traj.is_finite() and np.allclose(traj.x[0], problem.start.as_vector())

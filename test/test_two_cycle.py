@@ -4,7 +4,7 @@ import numpy as np
 
 from planner_scp.core.result import PlanStatus
 from planner_scp.guesses.geometric import pushed_guess
-from planner_scp.learning.sampler import sample_problem
+from planner_scp.learning.offline.sampler import sample_problem
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import _is_two_cycle, plan
 

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from planner_scp.learning.features import encode
-from planner_scp.learning.sampler import sample_problem
-from planner_scp.learning.warm_start import default_model_path, load_cached, predict
+from planner_scp.learning.offline.sampler import sample_problem
+from planner_scp.learning.runtime.features import encode
+from planner_scp.learning.runtime.warm_start import default_model_path, load_cached, predict
 
 
 def _stats(samples: list[float]) -> dict[str, float]:

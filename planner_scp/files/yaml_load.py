@@ -7,6 +7,7 @@ ROS 2's parameter files) read it as a float; :func:`safe_load` does too.
 
 from __future__ import annotations
 
+import argparse
 import re
 from typing import Any
 
@@ -34,3 +35,11 @@ _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456
 def safe_load(text: str) -> Any:
     """``yaml.safe_load`` with YAML 1.2 floats."""
     return yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """A ``--set NAME=VALUE`` argument -> ``(NAME, VALUE read as YAML)`` (an argparse ``type``)."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
+    key, value = text.split("=", 1)
+    return key.strip(), safe_load(value)

@@ -1,20 +1,15 @@
-"""Learned warm starts: problem sampler, dataset generation, polynomial targets, MLP, training, evaluation.
+"""Learned warm starts: what runs at plan time apart from the offline pipeline that produces the models.
 
-One module per job (the paper's Algorithm 2 and Table I):
+* :mod:`~planner_scp.learning.guesses` registers ``nn``, ``nn_set`` and ``auto``'s learned candidate into
+  :mod:`planner_scp.guesses.registry` (the ``planner_scp.guesses`` entry point; the core never imports
+  this package);
+* :mod:`~planner_scp.learning.runtime`: features (the 20-number input), targets (time-normalised units
+  and the analytic prior), polyfit (cubics in normalised time), model (the paper's MLP), set_model (the
+  obstacle-set model), model_files and loader (the model files, either architecture), ood (the input's
+  out-of-distribution detector), warm_start (prediction replayed on the plan's own grid);
+* :mod:`~planner_scp.learning.offline`: sampler (seeded problems by category), dataset (cold solves in
+  resumable npz shards), parallel (local/Dask runner), train, evaluate (the paper's Table I), ood_fit,
+  cli (``planner-scp dataset | train | evaluate | ood-fit``).
 
-* :mod:`~planner_scp.learning.sampler`   seeded problems with the paper's distributions and category labels;
-* :mod:`~planner_scp.learning.dataset`   cold GuSTO solves in atomic npz shards + manifest (loky or Dask), resumable;
-* :mod:`~planner_scp.learning.parallel`  the local/Dask task runner both dataset and evaluation use;
-* :mod:`~planner_scp.learning.features`  the 20-number network input and the no-obstacle sentinel;
-* :mod:`~planner_scp.learning.targets`   time-normalised target units and the analytic rest-to-rest prior;
-* :mod:`~planner_scp.learning.polyfit`   cubic fits in normalised time (76 coefficients), evaluation on any grid;
-* :mod:`~planner_scp.learning.model`     the 20-256-512-256-76 MLP, its normalisation and its files;
-* :mod:`~planner_scp.learning.set_model` the obstacle-set model (attention over any number of boxes, ``nn_set``);
-* :mod:`~planner_scp.learning.train`     MSE/Adam training with a seeded split and early stopping;
-* :mod:`~planner_scp.learning.warm_start` the ``nn`` initial guess (shipped model, any N and horizon);
-* :mod:`~planner_scp.learning.evaluate`  paired cold/warm/oracle evaluation, statistics, Markdown;
-* :mod:`~planner_scp.learning.cli`       ``planner-scp dataset | train | evaluate``.
-
-Nothing here is imported by the solver core; ``planner_scp.guesses`` imports ``warm_start``
-only when the ``nn`` guess is first asked for.
+runtime imports core, files and torch; offline also the solver (scp). Nothing here imports ros.
 """

@@ -3,7 +3,7 @@
 :func:`register` is the ``planner_scp.guesses`` entry point (setup.py): the registry calls it the first
 time a kind it does not know, or ``auto``'s candidate list, is asked for. It adds the kinds ``nn`` (the
 paper's MLP) and ``nn_set`` (the obstacle-set model), and the network's guess as a candidate of
-``auto`` wherever the out-of-distribution detector (:mod:`planner_scp.learning.ood`) accepts the
+``auto`` wherever the out-of-distribution detector (:mod:`planner_scp.learning.runtime.ood`) accepts the
 problem's input. Importing this module imports torch.
 """
 
@@ -12,8 +12,8 @@ from __future__ import annotations
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.trajectory import Trajectory
 from planner_scp.guesses.registry import register_candidate, register_guess
-from planner_scp.learning import ood
-from planner_scp.learning.warm_start import learned_candidate, nn_guess, nn_set_guess
+from planner_scp.learning.runtime import ood
+from planner_scp.learning.runtime.warm_start import learned_candidate, nn_guess, nn_set_guess
 
 
 def auto_candidate(problem: PlanProblem) -> Trajectory | None:

@@ -1,7 +1,7 @@
 """Supervised training of the warm-start MLP (paper Algorithm 2, offline part).
 
-Targets: cubic coefficients (:mod:`planner_scp.learning.polyfit`) of each solved trajectory in
-time-normalised units (:mod:`planner_scp.learning.targets`); loss: mean squared error on
+Targets: cubic coefficients (:mod:`planner_scp.learning.runtime.polyfit`) of each solved trajectory in
+time-normalised units (:mod:`planner_scp.learning.runtime.targets`); loss: mean squared error on
 targets normalised per coefficient (z-score over the training split); Adam; a seeded random
 train/validation/test split of the solved problems; the learning rate halves when validation
 loss stalls and training stops (restoring the best weights) when it has not improved for
@@ -13,7 +13,7 @@ the same error of the cubic fit itself (the floor any cubic predictor has) and o
 straight-line guess.
 
 ``architecture`` chooses the network: ``mlp`` (the paper's, 20 inputs, one obstacle) or ``set``
-(:mod:`planner_scp.learning.set_model`: attention over every obstacle; its inputs are packed rows
+(:mod:`planner_scp.learning.runtime.set_model`: attention over every obstacle; its inputs are packed rows
 built from the datasets' ``obstacles`` arrays). Everything else -- targets, prior, split, loss,
 early stopping, the sidecar's metrics -- is shared.
 """
@@ -31,11 +31,11 @@ import numpy as np
 import torch
 
 from planner_scp.core.quaternion import angle_between, normalize, slerp
-from planner_scp.learning import polyfit
-from planner_scp.learning.dataset import Dataset, load
-from planner_scp.learning.model import Normalisation, WarmStartMLP, WarmStartModel, network_inputs
-from planner_scp.learning.targets import PRIOR_NAME, from_normalised, prior_coefficients, to_normalised
-from planner_scp.learning.warm_start import fix_endpoints
+from planner_scp.learning.offline.dataset import Dataset, load
+from planner_scp.learning.runtime import polyfit
+from planner_scp.learning.runtime.model import Normalisation, WarmStartMLP, WarmStartModel, network_inputs
+from planner_scp.learning.runtime.targets import PRIOR_NAME, from_normalised, prior_coefficients, to_normalised
+from planner_scp.learning.runtime.warm_start import fix_endpoints
 
 
 @dataclass(frozen=True)
@@ -143,7 +143,7 @@ def model_inputs(data: Dataset, architecture: str) -> np.ndarray:
         raise ValueError(f"unknown architecture {architecture!r} (known: {', '.join(ARCHITECTURES)})")
     if architecture == "mlp":
         return data["features"].astype(float)
-    from planner_scp.learning.set_model import dataset_inputs
+    from planner_scp.learning.runtime.set_model import dataset_inputs
 
     return dataset_inputs(data["features"], data["obstacles"])
 
@@ -151,7 +151,12 @@ def model_inputs(data: Dataset, architecture: str) -> np.ndarray:
 def _new_model(inputs: np.ndarray, targets: np.ndarray, config: TrainConfig, prior: str | None, frame: str):
     """An untrained model of ``config.architecture`` with normalisation fitted on ``inputs``/``targets``."""
     if config.architecture == "set":
-        from planner_scp.learning.set_model import ObstacleSetNet, SetNetConfig, SetWarmStartModel, fit_normalisation
+        from planner_scp.learning.runtime.set_model import (
+            ObstacleSetNet,
+            SetNetConfig,
+            SetWarmStartModel,
+            fit_normalisation,
+        )
 
         norm, token_norm = fit_normalisation(inputs, targets)
         net = ObstacleSetNet(SetNetConfig(width=config.set_width, heads=config.set_heads, layers=config.set_layers))

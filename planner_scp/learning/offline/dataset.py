@@ -28,7 +28,7 @@ Shard arrays (``np.load(path)`` without pickle; n = problems in the shard, N = `
 ``obstacle``       (n, 6) float64   obstacle ``min`` (3) and ``max`` (3); NaN when there is none
 ``obstacles``      (n, K, 6) f8     every obstacle's ``min``/``max``, NaN-padded to the shard's most
                                     (K >= 1); :func:`load` builds it from ``obstacle`` for older shards
-``features``       (n, 20) float64  network input (:mod:`planner_scp.learning.features`)
+``features``       (n, 20) float64  network input (:mod:`planner_scp.learning.runtime.features`)
 ``start_sign``     (n,) float64     sign applied to the start quaternion in ``features``
 ``x``              (n, N+1, 13) f4  state trajectory of the result (float32 to keep shards small)
 ``u``              (n, N, 6) f4     controls u_0..u_{N-1}
@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from planner_scp.core.atomic import atomic_open
-from planner_scp.learning.parallel import map_unordered
+from planner_scp.learning.offline.parallel import map_unordered
 
 FORMAT = "planner_scp.dataset/1"
 MANIFEST = "manifest.json"
@@ -123,8 +123,8 @@ def solve_shard(task: ShardTask, seed: int, num_knots: int, solver: dict[str, An
     Runs in a worker (loky process or Dask worker): everything it needs is in its arguments,
     and the problems are re-created from their seeds, so nothing large travels to the worker.
     """
-    from planner_scp.learning.features import encode
-    from planner_scp.learning.sampler import sample_problem
+    from planner_scp.learning.offline.sampler import sample_problem
+    from planner_scp.learning.runtime.features import encode
     from planner_scp.scp.config import GustoConfig
     from planner_scp.scp.gusto import plan
 
@@ -221,7 +221,7 @@ def _git_commit() -> str | None:
 def build_manifest(spec: DatasetSpec) -> dict[str, Any]:
     """The manifest of a dataset: everything needed to regenerate or interpret it."""
     from planner_scp.files.environment import load_environment
-    from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE
+    from planner_scp.learning.runtime.features import FEATURE_NAMES, NO_OBSTACLE
     from planner_scp.scp.config import GustoConfig
 
     envs = sorted({env for env, _, _ in spec.plan})
@@ -241,11 +241,11 @@ def build_manifest(spec: DatasetSpec) -> dict[str, Any]:
         "num_knots": spec.num_knots,
         "shard_size": spec.shard_size,
         "plan": [{"environment": e, "category": c, "count": int(n)} for e, c, n in spec.plan],
-        "sampler": {"module": "planner_scp.learning.sampler.sample_problem", "horizon": "default rule",
+        "sampler": {"module": "planner_scp.learning.offline.sampler.sample_problem", "horizon": "default rule",
                     "environments": sampler},
         "solver": {"initial_guess": "cold", "config": GustoConfig().with_overrides(spec.solver).to_dict()},
         "features": {"names": list(FEATURE_NAMES), "no_obstacle": NO_OBSTACLE},
-        "arrays": "see planner_scp.learning.dataset module docstring",
+        "arrays": "see planner_scp.learning.offline.dataset module docstring",
     }
 
 

@@ -10,7 +10,7 @@ uniform over SO(3) (planar environments: uniform yaw), velocities zero. Categori
 * ``Obs_OOD``        evaluation only: a box 1.3-1.8x larger than the largest training size, or
                      centred 1-1.6x ``obstacle_offset_max`` away from the origin;
 * ``Obs_Multi``      two or three boxes of the training size range (for the obstacle-set model,
-                     :mod:`planner_scp.learning.set_model`): each box is, with equal chance, placed
+                     :mod:`planner_scp.learning.runtime.set_model`): each box is, with equal chance, placed
                      as in ``Obs_Seen`` or across the start-goal segment (centre at 20-80 % of the
                      way, offset by N(0, 0.3 m) per axis, or 0.1 m for the first box so that at
                      least one is likely to be in the way). ``CATEGORIES`` keeps the paper's four;

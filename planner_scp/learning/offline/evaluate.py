@@ -16,13 +16,13 @@ training set does not use) the same worker solves, in turn:
   output: the best any cubic predictor can do; the gap warm -> fit is the learning error, the gap
   fit -> oracle the cost of the cubic representation;
 * ``prior``  (optional) the analytic rest-to-rest guess the network's output is a residual on
-  (:func:`planner_scp.learning.targets.prior_coefficients`), replayed the same way: what the
+  (:func:`planner_scp.learning.runtime.targets.prior_coefficients`), replayed the same way: what the
   network adds beyond it is the gap prior -> warm;
 * ``auto``   (optional, issue 6) the ``auto`` guess (:mod:`planner_scp.guesses.auto`: the best-scoring
   of the network's guess, the geometric path and the straight line), with the same model as
   ``warm``; the row records which candidate it chose;
 * ``nn_set`` (optional, issue 6) the shipped obstacle-set model's guess
-  (:mod:`planner_scp.learning.set_model`), every obstacle an input.
+  (:mod:`planner_scp.learning.runtime.set_model`), every obstacle an input.
 
 The test set is the sampler's four categories in each environment plus, on the ISS, issue 6's
 harder sets (``sampler.HARD_CATEGORIES``: an obstacle on the straight line, two and three
@@ -56,9 +56,10 @@ import numpy as np
 from planner_scp.core.atomic import atomic_open
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.result import json_safe
-from planner_scp.learning.dataset import SLUGS
-from planner_scp.learning.parallel import map_unordered
-from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT
+from planner_scp.files.resources import PACKAGE_DIR
+from planner_scp.learning.offline.dataset import SLUGS
+from planner_scp.learning.offline.parallel import map_unordered
+from planner_scp.learning.offline.sampler import CATEGORIES, HARD_CATEGORIES, HARD_ENVIRONMENT
 
 METHODS = ("cold", "cold_flight", "warm", "warm_primal", "prior", "fit", "oracle", "auto", "nn_set")
 #: solver flags of the ablation methods, on top of the evaluation's solver settings
@@ -138,11 +139,11 @@ def _run(problem, config, guess) -> dict[str, Any]:
 
 def evaluate_shard(task: EvalTask, config: EvalConfig) -> list[dict[str, Any]]:
     """Solve every problem of ``task`` with each method; one row per problem."""
-    from planner_scp.learning import polyfit
-    from planner_scp.learning.features import encode
-    from planner_scp.learning.sampler import sample_problem
-    from planner_scp.learning.targets import prior_coefficients, to_normalised
-    from planner_scp.learning.warm_start import load_cached, predict, provider, trajectory_from_coefficients
+    from planner_scp.learning.offline.sampler import sample_problem
+    from planner_scp.learning.runtime import polyfit
+    from planner_scp.learning.runtime.features import encode
+    from planner_scp.learning.runtime.targets import prior_coefficients, to_normalised
+    from planner_scp.learning.runtime.warm_start import load_cached, predict, provider, trajectory_from_coefficients
     from planner_scp.scp.config import GustoConfig
 
     solver = GustoConfig().with_overrides(config.solver, field_prefix="solver")
@@ -496,7 +497,7 @@ def _atomic_text(path: Path, text: str) -> None:
 
 
 def _model_meta(config: EvalConfig) -> dict[str, Any]:
-    from planner_scp.learning.warm_start import default_model_path
+    from planner_scp.learning.runtime.warm_start import default_model_path
 
     prefix = Path(config.model) if config.model else default_model_path()
     prefix = prefix.with_suffix("") if prefix.suffix in (".pt", ".json") else prefix
@@ -510,7 +511,7 @@ def code_fingerprint() -> str:
     A resumed evaluation reuses the rows on disk; after a change to the solver (committed or not)
     they would silently mix with rows of the new code, so the fingerprint is stored and checked.
     """
-    root = Path(__file__).resolve().parents[1]
+    root = PACKAGE_DIR
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
         digest.update(path.relative_to(root).as_posix().encode())
@@ -522,10 +523,10 @@ def _solver_dirty() -> bool | None:
     """Whether the solver core has uncommitted changes (its owner tunes it while we measure)."""
     import subprocess
 
-    core = [f"planner_scp/{m}.py" for m in ("problem", "dynamics", "qp", "gusto", "guesses", "collision", "feasibility")]
+    core = [f"planner_scp/{room}" for room in ("core", "scp", "guesses")]
     try:
         out = subprocess.run(["git", "status", "--porcelain", "--", *core], check=False, capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parents[2], timeout=5)
+                             cwd=PACKAGE_DIR.parent, timeout=5)
         return bool(out.stdout.strip()) if out.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None
@@ -566,7 +567,7 @@ def evaluate(directory: str | Path, config: EvalConfig | None = None, jobs: int 
     directory = Path(directory)
     (directory / "rows").mkdir(parents=True, exist_ok=True)
     meta = _model_meta(config)
-    from planner_scp.learning.dataset import _git_commit
+    from planner_scp.learning.offline.dataset import _git_commit
     from planner_scp.scp.config import GustoConfig
 
     settings = {"config": asdict(config), **meta, "git_commit": _git_commit(), "solver_dirty": _solver_dirty(),

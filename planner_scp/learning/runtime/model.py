@@ -5,39 +5,33 @@ A model is two files with a common prefix:
 * ``PREFIX.pt``   the ``state_dict`` only (tensors; loaded with ``torch.load(weights_only=True)``,
   so loading never runs pickled code);
 * ``PREFIX.json`` the sidecar: architecture, input and output normalisation (mean/std), the
-  input layout and no-obstacle sentinel (:mod:`planner_scp.learning.features`), the output
-  layout (:mod:`planner_scp.learning.polyfit`) and units (:mod:`planner_scp.learning.targets`),
+  input layout and no-obstacle sentinel (:mod:`planner_scp.learning.runtime.features`), the output
+  layout (:mod:`planner_scp.learning.runtime.polyfit`) and units (:mod:`planner_scp.learning.runtime.targets`),
   the SHA-256 of the training data manifest and of the weights file, training settings and
   metrics.
 
 The network maps normalised inputs to the normalised *residual* of the coefficients from an
-analytic rest-to-rest guess (:func:`planner_scp.learning.targets.prior_coefficients`);
+analytic rest-to-rest guess (:func:`planner_scp.learning.runtime.targets.prior_coefficients`);
 :meth:`WarmStartModel.predict` applies the maps and adds the prior back, so callers see
 features in and monomial coefficients (target units) out.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
-from planner_scp.core.atomic import atomic_open
 from planner_scp.core.problem import PlanProblem
-from planner_scp.learning import polyfit
-from planner_scp.learning.features import FEATURE_NAMES, NO_OBSTACLE, NUM_FEATURES, encode
-from planner_scp.learning.targets import PRIOR_NAME, prior_coefficients
+from planner_scp.learning.runtime import polyfit
+from planner_scp.learning.runtime.features import FEATURE_NAMES, NO_OBSTACLE, NUM_FEATURES, encode
+from planner_scp.learning.runtime.model_files import read_model_files, write_model_files
+from planner_scp.learning.runtime.targets import PRIOR_NAME, prior_coefficients
 
-if TYPE_CHECKING:
-    from planner_scp.learning.set_model import SetWarmStartModel
-
-FORMAT = "planner_scp.warm_start_model/1"
 HIDDEN = (256, 512, 256)
 
 
@@ -178,7 +172,7 @@ class WarmStartModel:
 
     @staticmethod
     def encode(problem: PlanProblem) -> tuple[np.ndarray, float]:
-        """The model's input for ``problem``: :func:`planner_scp.learning.features.encode` (20 numbers)."""
+        """The model's input for ``problem``: :func:`planner_scp.learning.runtime.features.encode` (20 numbers)."""
         return encode(problem)
 
     def predict_normalised(self, features: torch.Tensor) -> torch.Tensor:
@@ -207,9 +201,9 @@ class WarmStartModel:
             "architecture": {"class": "WarmStartMLP", "sizes": list(self.net.sizes), "activation": "relu",
                              "init": "he-uniform weights, zero biases"},
             "inputs": {"names": list(FEATURE_NAMES), "no_obstacle": NO_OBSTACLE, "frame": self.input_frame,
-                       "note": "start q sign: qw >= 0; goal q sign: q0 . q1 >= 0; see planner_scp.learning.features"},
+                       "note": "start q sign: qw >= 0; goal q sign: q0 . q1 >= 0; see planner_scp.learning.runtime.features"},
             "outputs": {"layout": polyfit.COEFFICIENT_LAYOUT,
-                        "units": "r - r0, v T, s q, w T, F T^2 / m, M T^2 / J (planner_scp.learning.targets)",
+                        "units": "r - r0, v T, s q, w T, F T^2 / m, M T^2 / J (planner_scp.learning.runtime.targets)",
                         "prior": self.prior,
                         "prediction": "coefficients = prior(features) + denormalise(network(normalised features))"},
             "normalisation": self.norm.to_dict(),
@@ -223,7 +217,7 @@ class WarmStartModel:
         meta, pt, js = read_model_files(path, check_hash)
         cls = meta.get("architecture", {}).get("class", "WarmStartMLP")
         if cls != "WarmStartMLP":
-            raise ValueError(f"{js}: architecture {cls!r} is not the MLP; load it with planner_scp.learning.model.load_model")
+            raise ValueError(f"{js}: architecture {cls!r} is not the MLP; load it with planner_scp.learning.runtime.loader.load_model")
         return WarmStartModel.from_files(meta, pt)
 
     @staticmethod
@@ -235,55 +229,3 @@ class WarmStartModel:
         prior = meta.get("outputs", {}).get("prior")
         frame = meta.get("inputs", {}).get("frame", "world")
         return WarmStartModel(net, Normalisation.from_dict(meta["normalisation"]), meta, prior, frame)
-
-
-def _model_paths(path: str | Path) -> tuple[Path, Path]:
-    """``(PREFIX.pt, PREFIX.json)`` of a prefix or of either file."""
-    path = Path(path)
-    prefix = path.with_suffix("") if path.suffix in (".pt", ".json") else path
-    return prefix.with_suffix(".pt"), prefix.with_suffix(".json")
-
-
-def write_model_files(prefix: str | Path, net: nn.Module, meta: dict[str, Any]) -> tuple[Path, Path, dict[str, Any]]:
-    """Write ``net``'s state_dict and the sidecar ``meta`` (plus format, file name and weights hash)
-    atomically; returns both paths and the sidecar as written. Any architecture."""
-    pt, js = _model_paths(prefix)
-    pt.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().clone().contiguous() for k, v in net.state_dict().items()}
-    with atomic_open(pt, "wb") as fh:
-        torch.save(state, fh)
-    meta = {**meta, "format": FORMAT, "weights_file": pt.name,
-            "weights_sha256": hashlib.sha256(pt.read_bytes()).hexdigest()}
-    with atomic_open(js, "wb") as fh:
-        fh.write(json.dumps(meta, indent=1, sort_keys=True).encode())
-    return pt, js, meta
-
-
-def read_model_files(path: str | Path, check_hash: bool = True) -> tuple[dict[str, Any], Path, Path]:
-    """``(sidecar, PREFIX.pt, PREFIX.json)``: the sidecar must be this format and, with
-    ``check_hash``, the weights must match its hash. Any architecture."""
-    pt, js = _model_paths(path)
-    meta = json.loads(js.read_text())
-    if meta.get("format") != FORMAT:
-        raise ValueError(f"{js}: not a warm-start model sidecar (format {meta.get('format')!r}, expected {FORMAT})")
-    if check_hash and meta.get("weights_sha256") and hashlib.sha256(pt.read_bytes()).hexdigest() != meta["weights_sha256"]:
-        raise ValueError(f"{pt} does not match its sidecar {js.name} (weights hash differs)")
-    return meta, pt, js
-
-
-def load_model(path: str | Path, check_hash: bool = True) -> WarmStartModel | SetWarmStartModel:
-    """Load any warm-start model file, dispatching on the sidecar's ``architecture.class``.
-
-    ``WarmStartMLP``: the paper's MLP (:meth:`WarmStartModel.load`); ``ObstacleSetNet``: the
-    obstacle-set model (:mod:`planner_scp.learning.set_model`). Both expose ``encode(problem)``,
-    ``predict(inputs)`` and ``prior_of(inputs)``, so the warm start uses either unchanged.
-    """
-    meta, pt, js = read_model_files(path, check_hash)
-    cls = meta.get("architecture", {}).get("class", "WarmStartMLP")
-    if cls == "WarmStartMLP":
-        return WarmStartModel.from_files(meta, pt)
-    from planner_scp.learning.set_model import ARCHITECTURE, SetWarmStartModel
-
-    if cls != ARCHITECTURE:
-        raise ValueError(f"{js}: unknown architecture class {cls!r} (known: WarmStartMLP, {ARCHITECTURE})")
-    return SetWarmStartModel.from_files(meta, pt)

@@ -2,10 +2,10 @@
 
 Steps (paper Algorithm 2, online part), for any N and horizon T:
 
-1. encode the problem (the model's ``encode``: :func:`planner_scp.learning.features.encode` for the
-   MLP, :func:`planner_scp.learning.set_model.encode_set` for the obstacle-set model) and run it;
+1. encode the problem (the model's ``encode``: :func:`planner_scp.learning.runtime.features.encode` for the
+   MLP, :func:`planner_scp.learning.runtime.set_model.encode_set` for the obstacle-set model) and run it;
 2. evaluate the 19 cubics at the plan's knots (states) and interval midpoints (controls);
-3. undo the target units (:mod:`planner_scp.learning.targets`) with *this* problem's T, mass,
+3. undo the target units (:mod:`planner_scp.learning.runtime.targets`) with *this* problem's T, mass,
    inertia and start position, so a longer horizon gives a slower replay of the same path;
 4. fix the endpoints: add the linear blend ``(1 - tau) e0 + tau e1`` of the endpoint errors so
    the guess starts exactly at the start state and ends at the goal pose with zero velocity and
@@ -15,14 +15,14 @@ Steps (paper Algorithm 2, online part), for any N and horizon T:
 
 The shipped model (``planner_scp/models/default.pt`` + ``.json``) is loaded on first use and
 cached; ``PLANNER_SCP_WARM_START_MODEL`` names another prefix. Any model file may be either
-architecture (the paper's MLP or the obstacle-set model of :mod:`planner_scp.learning.set_model`;
-:func:`planner_scp.learning.model.load_model` dispatches on the sidecar), and each encodes the
+architecture (the paper's MLP or the obstacle-set model of :mod:`planner_scp.learning.runtime.set_model`;
+:func:`planner_scp.learning.runtime.loader.load_model` dispatches on the sidecar), and each encodes the
 problem its own way (``model.encode``); the replay below is shared. A second kind, ``nn_set``,
 uses the shipped obstacle-set model (``planner_scp/models/obstacle_set``; override with
 ``PLANNER_SCP_SET_MODEL`` or a ``model_path``), which sees every obstacle instead of the one
 nearest the start-goal line. Inference runs on one torch
-thread (``torch.set_num_threads(1)`` on first use): batch-1 MLP calls are ~20x slower with a
-multi-thread pool in a process that also runs the solver and ROS executors.
+thread (``torch.set_num_threads(1)`` on first use): batch-1 MLP calls are much slower with a
+multi-thread pool in a process that also runs the solver and ROS executors (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -41,12 +41,13 @@ from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import normalize
 from planner_scp.core.trajectory import Trajectory
 from planner_scp.files.resources import models_dir
-from planner_scp.learning import polyfit
-from planner_scp.learning.model import WarmStartModel, load_model
-from planner_scp.learning.targets import from_normalised
+from planner_scp.learning.runtime import polyfit
+from planner_scp.learning.runtime.loader import load_model
+from planner_scp.learning.runtime.model import WarmStartModel
+from planner_scp.learning.runtime.targets import from_normalised
 
 if TYPE_CHECKING:
-    from planner_scp.learning.set_model import SetWarmStartModel
+    from planner_scp.learning.runtime.set_model import SetWarmStartModel
 
 MODEL_ENV = "PLANNER_SCP_WARM_START_MODEL"
 SET_MODEL_ENV = "PLANNER_SCP_SET_MODEL"
@@ -110,7 +111,7 @@ def preload(kind: str, model_path: str | Path | None = None) -> None:
         raise ValueError(f"unknown initial guess kind {kind!r} (known: cold, nn, nn_set, auto)")
     load_cached(model_path_for(kind, model_path))
     if kind == "auto":
-        from planner_scp.learning.ood import default_detector
+        from planner_scp.learning.runtime.ood import default_detector
 
         default_detector()
 

@@ -1,11 +1,11 @@
 """A warm-start network over any number of obstacles: attention pooling over obstacle tokens.
 
-The paper's MLP (:mod:`planner_scp.learning.model`) sees one obstacle, the box nearest the
+The paper's MLP (:mod:`planner_scp.learning.runtime.model`) sees one obstacle, the box nearest the
 straight start-goal line; with two or three boxes in the way it cannot know about the others.
 This model reads the start/goal pose and a *set* of boxes, of any size (0 .. ``MAX_OBSTACLES``),
 and is invariant to their order:
 
-* **pose** (the first 14 features of :func:`planner_scp.learning.features.encode`: ``r0, q0, r1,
+* **pose** (the first 14 features of :func:`planner_scp.learning.runtime.features.encode`: ``r0, q0, r1,
   q1`` with the same quaternion sign rules) -> MLP -> ``e_pose`` (``width``);
 * **each box** -> token features (``TOKEN_NAMES``: centre and size, centre relative to the start,
   where the centre projects on the start-goal segment and how far it is from the line, the
@@ -18,9 +18,9 @@ and is invariant to their order:
 * head MLP on ``[e_pose, pooled]`` -> the 76 normalised coefficients.
 
 Targets, the analytic prior (the network predicts the residual from
-:func:`planner_scp.learning.targets.prior_coefficients`, which reads only the pose), output
-normalisation (:class:`planner_scp.learning.model.Normalisation`) and the replay
-(:func:`planner_scp.learning.warm_start.trajectory_from_coefficients`) are those of the MLP, so
+:func:`planner_scp.learning.runtime.targets.prior_coefficients`, which reads only the pose), output
+normalisation (:class:`planner_scp.learning.runtime.model.Normalisation`) and the replay
+(:func:`planner_scp.learning.runtime.warm_start.trajectory_from_coefficients`) are those of the MLP, so
 both models are interchangeable behind ``initial_guess: nn`` / ``model_path``.
 
 **Packed input** (what :meth:`SetWarmStartModel.predict` takes and training stores): a row of
@@ -30,7 +30,7 @@ rows with different counts stack into one array). :func:`encode_set` packs a pro
 Files: same rules as the MLP (``PREFIX.pt`` state_dict loaded with ``weights_only=True``,
 ``PREFIX.json`` sidecar with architecture, normalisation, data manifest hash, metrics); the
 sidecar's ``architecture.class`` is ``ObstacleSetNet`` and
-:func:`planner_scp.learning.model.load_model` dispatches on it.
+:func:`planner_scp.learning.runtime.loader.load_model` dispatches on it.
 """
 
 from __future__ import annotations
@@ -44,10 +44,11 @@ import torch
 from torch import nn
 
 from planner_scp.core.problem import PlanProblem
-from planner_scp.learning import polyfit
-from planner_scp.learning.features import FEATURE_NAMES, encode
-from planner_scp.learning.model import Normalisation, write_model_files
-from planner_scp.learning.targets import PRIOR_NAME, prior_coefficients
+from planner_scp.learning.runtime import polyfit
+from planner_scp.learning.runtime.features import FEATURE_NAMES, encode
+from planner_scp.learning.runtime.model import Normalisation
+from planner_scp.learning.runtime.model_files import read_model_files, write_model_files
+from planner_scp.learning.runtime.targets import PRIOR_NAME, prior_coefficients
 
 ARCHITECTURE = "ObstacleSetNet"
 NUM_POSE = 14
@@ -274,9 +275,9 @@ class SetWarmStartModel:
             "inputs": {"packed": "pose (14) then K boxes (centre 3, size 3); NaN rows = absent; any K",
                        "pose_names": list(POSE_NAMES), "box_names": list(BOX_NAMES), "tokens": list(TOKEN_NAMES),
                        "max_obstacles": MAX_OBSTACLES,
-                       "note": "start q sign: qw >= 0; goal q sign: q0 . q1 >= 0; see planner_scp.learning.features"},
+                       "note": "start q sign: qw >= 0; goal q sign: q0 . q1 >= 0; see planner_scp.learning.runtime.features"},
             "outputs": {"layout": polyfit.COEFFICIENT_LAYOUT,
-                        "units": "r - r0, v T, s q, w T, F T^2 / m, M T^2 / J (planner_scp.learning.targets)",
+                        "units": "r - r0, v T, s q, w T, F T^2 / m, M T^2 / J (planner_scp.learning.runtime.targets)",
                         "prior": self.prior,
                         "prediction": "coefficients = prior(pose) + denormalise(network(normalised pose, tokens))"},
             "normalisation": self.norm.to_dict(),
@@ -287,7 +288,7 @@ class SetWarmStartModel:
 
     @staticmethod
     def from_files(meta: dict[str, Any], pt: Path) -> SetWarmStartModel:
-        """Build from an already read and checked sidecar and its weights file (see ``model.load_model``)."""
+        """Build from an already read and checked sidecar and its weights file (see ``loader.load_model``)."""
         a = meta["architecture"]
         if a.get("class") != ARCHITECTURE:
             raise ValueError(f"{pt}: architecture {a.get('class')!r} is not {ARCHITECTURE}")
@@ -301,12 +302,8 @@ class SetWarmStartModel:
     @staticmethod
     def load(path: str | Path, check_hash: bool = True) -> SetWarmStartModel:
         """Load ``PREFIX`` (or ``PREFIX.pt`` / ``PREFIX.json``) without executing pickled code."""
-        from planner_scp.learning.model import load_model
-
-        model = load_model(path, check_hash)
-        if not isinstance(model, SetWarmStartModel):
-            raise TypeError(f"{path}: holds a {type(model).__name__}, not an {ARCHITECTURE} model")
-        return model
+        meta, pt, _ = read_model_files(path, check_hash)
+        return SetWarmStartModel.from_files(meta, pt)
 
 
 def fit_normalisation(packed: np.ndarray, residual_targets: np.ndarray) -> tuple[Normalisation, TokenNormalisation]:

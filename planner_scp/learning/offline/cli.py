@@ -1,7 +1,7 @@
-"""``planner-scp dataset | train | evaluate``: the learning pipeline's subcommands.
+"""``planner-scp dataset | train | evaluate | ood-fit``: the learning pipeline's subcommands.
 
-``planner_scp.cli`` imports this module lazily and calls :func:`register`; the heavy modules
-(torch, joblib, dask) load only when a subcommand runs.
+``planner_scp.cli`` calls :func:`register`; the heavy modules (torch, joblib, dask) load only when a
+subcommand runs.
 
 Reproduce the shipped model and the committed figures::
 
@@ -26,6 +26,9 @@ import argparse
 import json
 import sys
 
+from planner_scp.files.yaml_load import parse_assignment
+from planner_scp.learning.offline import ood_fit
+
 
 def _plan_entry(text: str) -> tuple[str, str, int]:
     """``env:category=count`` -> tuple (e.g. ``iss:Obs_Seen=5000``)."""
@@ -37,14 +40,8 @@ def _plan_entry(text: str) -> tuple[str, str, int]:
         raise argparse.ArgumentTypeError(f"expected ENV:CATEGORY=COUNT, got '{text}'") from None
 
 
-def _override(text: str) -> tuple[str, object]:
-    from planner_scp.cli import _parse_override
-
-    return _parse_override(text)
-
-
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from planner_scp.learning import dataset as ds
+    from planner_scp.learning.offline import dataset as ds
 
     plan = tuple(args.plan) if args.plan else ds.PAPER_PLAN
     if args.scale != 1.0:
@@ -61,7 +58,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from planner_scp.learning.train import TrainConfig, train
+    from planner_scp.learning.offline.train import TrainConfig, train
 
     config = TrainConfig(seed=args.seed, epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
                          patience=args.patience, weight_decay=args.weight_decay, prior=not args.no_prior,
@@ -74,7 +71,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from planner_scp.learning.evaluate import EvalConfig, evaluate
+    from planner_scp.learning.offline.evaluate import EvalConfig, evaluate
     config = EvalConfig(environments=tuple(args.env or ("iss", "granite")),
                         categories=tuple(args.category or EvalConfig.categories),
                         per_category=args.per_category,
@@ -89,8 +86,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``dataset``, ``train`` and ``evaluate`` to the ``planner-scp`` parser."""
-    from planner_scp.learning.sampler import CATEGORIES, HARD_CATEGORIES
+    """Add ``dataset``, ``train``, ``evaluate`` and ``ood-fit`` to the ``planner-scp`` parser."""
+    from planner_scp.learning.offline.sampler import CATEGORIES, HARD_CATEGORIES
 
     p = subparsers.add_parser("dataset", help="sample and solve training problems into npz shards (resumable)",
                               description="Sample problems, solve them cold with GuSTO and write atomic npz shards "
@@ -104,7 +101,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--shard-size", type=int, default=50, help="problems per shard (default 50)")
     p.add_argument("--jobs", type=int, default=-1, help="local worker processes (default: all cores)")
     p.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (replaces local workers)")
-    p.add_argument("--set", action="append", type=_override, metavar="NAME=VALUE", help="GustoConfig override")
+    p.add_argument("--set", action="append", type=parse_assignment, metavar="NAME=VALUE", help="GustoConfig override")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_dataset)
 
@@ -125,7 +122,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="give the network goal and obstacle positions relative to the start (default: as encoded)")
     t.add_argument("--architecture", choices=("mlp", "set"), default="mlp",
                    help="mlp: the paper's 20-input MLP (one obstacle); set: attention over every obstacle "
-                        "(planner_scp.learning.set_model); default mlp")
+                        "(planner_scp.learning.runtime.set_model); default mlp")
     t.add_argument("--set-width", type=int, default=64, help="set model: embedding width (default 64)")
     t.add_argument("--set-layers", type=int, default=1, help="set model: self-attention rounds (default 1)")
     t.add_argument("--set-heads", type=int, default=4, help="set model: attention heads (default 4)")
@@ -156,13 +153,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--report-only", action="store_true", help="solve nothing; rebuild the tables from the rows on disk")
     e.add_argument("--jobs", type=int, default=-1)
     e.add_argument("--scheduler", help="Dask scheduler address (tcp://...)")
-    e.add_argument("--set", action="append", type=_override, metavar="NAME=VALUE", help="GustoConfig override")
+    e.add_argument("--set", action="append", type=parse_assignment, metavar="NAME=VALUE", help="GustoConfig override")
     e.add_argument("--quiet", action="store_true")
     e.set_defaults(func=_cmd_evaluate)
+    ood_fit.register(subparsers)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (``python -m planner_scp.learning.cli``), same as ``planner-scp``."""
+    """Stand-alone entry (``python -m planner_scp.learning.offline.cli``), same as ``planner-scp``."""
     parser = argparse.ArgumentParser(prog="planner-scp-learning")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

@@ -1,11 +1,11 @@
 """Training targets: a solved trajectory in time-normalised, start-relative units, and back.
 
-The network predicts the cubic coefficients (:mod:`planner_scp.learning.polyfit`) of the
+The network predicts the cubic coefficients (:mod:`planner_scp.learning.runtime.polyfit`) of the
 trajectory written in the normalised time ``tau = t / T``:
 
 * position relative to the start, ``r - r0`` (removes the 11 m ISS offset from the targets);
 * velocity ``v T`` (= dr/dtau) and body rate ``w T`` (= dtheta/dtau);
-* attitude ``s q`` with ``s`` the start sign of :func:`planner_scp.learning.features.encode`;
+* attitude ``s q`` with ``s`` the start sign of :func:`planner_scp.learning.runtime.features.encode`;
 * force ``F T^2 / m`` (= d2r/dtau2) and moment ``M T^2 / J`` per body axis.
 
 Written this way a trajectory does not depend on the horizon ``T`` (which the default rule

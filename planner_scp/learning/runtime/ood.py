@@ -1,6 +1,6 @@
 """Out-of-distribution score of the learned warm start's input, with a calibrated threshold.
 
-Score: the mean distance from a problem's 20 input features (:mod:`planner_scp.learning.features`)
+Score: the mean distance from a problem's 20 input features (:mod:`planner_scp.learning.runtime.features`)
 to its ``k`` nearest training inputs of the same environment, each feature divided by its training
 standard deviation in that environment (the ISS and the granite table have scales a factor ten
 apart, so one joint scaling would make the table's obstacles invisible).
@@ -10,12 +10,12 @@ from the training distribution the reference set has not seen), so that by const
 when the score passes the threshold: a guess the network was never trained for is not trusted.
 
 File: ``default_ood.npz`` beside the model (per environment: reference points, scales, threshold).
-``planner-scp ood-fit DATASET_DIR... -o planner_scp/models/default_ood.npz`` builds it.
+``planner-scp ood-fit DATASET_DIR... -o planner_scp/models/default_ood.npz`` builds it
+(:mod:`planner_scp.learning.offline.ood_fit`).
 """
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,9 +23,10 @@ import numpy as np
 
 from planner_scp.core.atomic import atomic_open
 from planner_scp.core.problem import PlanProblem
-from planner_scp.learning.features import encode
+from planner_scp.files.resources import models_dir
+from planner_scp.learning.runtime.features import encode
 
-DEFAULT_PATH = Path(__file__).resolve().parents[1] / "models" / "default_ood.npz"
+DEFAULT_PATH = models_dir() / "default_ood.npz"
 
 
 @dataclass(frozen=True)
@@ -92,27 +93,6 @@ class OODDetectorSet:
                                                   quantile=float(d[f"{e}/quantile"])) for e in envs})
 
 
-def fit_per_environment(features: np.ndarray, environments: np.ndarray, **kw) -> OODDetectorSet:
-    envs = np.asarray(environments).astype(str)
-    return OODDetectorSet({e: fit(features[envs == e], **kw) for e in sorted(set(envs))})
-
-
-def fit(features: np.ndarray, k: int = 5, quantile: float = 0.99, validation_fraction: float = 0.2,
-        max_reference: int = 6000, seed: int = 0) -> OODDetector:
-    """Reference set and threshold from training inputs (rows of ``features``)."""
-    x = np.asarray(features, float)
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(len(x))
-    n_val = max(1, int(validation_fraction * len(x)))
-    val, ref = x[order[:n_val]], x[order[n_val:]][:max_reference]
-    mean = ref.mean(axis=0)
-    scale = np.maximum(ref.std(axis=0), 1e-3)
-    probe = OODDetector(((ref - mean) / scale).astype(np.float32), mean, scale, threshold=np.inf, k=k,
-                        quantile=quantile)
-    threshold = float(np.quantile(probe.score(val), quantile))
-    return OODDetector(probe.reference, mean, scale, threshold, k, quantile)
-
-
 _CACHE: dict[str, OODDetectorSet | None] = {}
 
 
@@ -125,25 +105,3 @@ def default_detector(path: str | Path | None = None) -> OODDetectorSet | None:
         except (OSError, KeyError, ValueError):
             _CACHE[key] = None
     return _CACHE[key]
-
-
-def _cmd_fit(args: argparse.Namespace) -> int:
-    from planner_scp.learning.dataset import load
-
-    data = load(args.datasets)
-    dets = fit_per_environment(data["features"], data["environment"], k=args.k, quantile=args.quantile)
-    dets.save(args.output)
-    for env, det in dets.detectors.items():
-        print(f"OOD detector {env}: {len(det.reference)} reference inputs, k = {det.k}, threshold "
-              f"{det.threshold:.3f} (the {det.quantile:.0%} quantile of validation scores)")
-    print(f"-> {args.output}")
-    return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("ood-fit", help="fit the warm start's out-of-distribution detector on a dataset")
-    p.add_argument("datasets", nargs="+", help="dataset directories (planner-scp dataset)")
-    p.add_argument("-o", "--output", default=str(DEFAULT_PATH))
-    p.add_argument("--k", type=int, default=5)
-    p.add_argument("--quantile", type=float, default=0.99)
-    p.set_defaults(func=_cmd_fit)

@@ -1,0 +1,1 @@
+"""The learned warm start at plan time: encode a problem, predict cubic coefficients, replay them."""
