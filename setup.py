@@ -55,8 +55,8 @@ setup(
         "console_scripts": [
             "planner-scp = planner_scp.cli:main",
             "planner_scp = planner_scp.node:main",
-            "choreographer_sim = choreographer_sim.main:main",
-            "mission = choreographer_sim.mission:main",
+            "choreographer_sim = choreographer_sim.ros.main:main",
+            "mission = choreographer_sim.ros.mission:main",
         ],
         # the learned initial guesses register themselves into planner_scp.guesses (the core never imports them)
         "planner_scp.guesses": ["learning = planner_scp.learning.guesses:register"],

@@ -4,7 +4,7 @@ For each seeded problem (learning sampler, ISS, TransOnly / Trans+RotOnly / Obs_
 
 * **in-process**: ``gusto.plan`` on the exact problem the node builds (``node_logic.build_problem``
   from the same request, settings and zones), wall time around the call;
-* **node**: the ``planner_scp`` node in its own process (``python -m planner_scp.node``, loopback
+* **node**: the ``planner_scp`` node in its own process (``python -m planner_scp.ros.node``, loopback
   DDS, private domain), the obstacle sent as a ``mob/mapper/zones`` keep-out, the request
   published as a ``nav_msgs/Path``; latency = goal published -> both the result segment and the
   status received by this process.
@@ -38,7 +38,7 @@ sys.path.insert(1, str(ROOT / "bench"))  # readme_sections, also when imported a
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from planner_scp.ros_env import configure_loopback, loopback_environment, reserve_domain_id
+from planner_scp.ros.env import configure_loopback, loopback_environment, reserve_domain_id
 
 configure_loopback(0, export_domain=False)
 
@@ -48,11 +48,13 @@ from readme_sections import replace_section
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from planner_scp import ros_convert as rc
 from planner_scp.learning.offline.sampler import sample_problem
-from planner_scp.node import LATCHED, LATCHED_SUB, RELIABLE, ZONES_TOPIC, plan_topic
-from planner_scp.node_logic import PlannerSettings, Zones, build_problem
-from planner_scp.ros_runtime import RosRuntime
+from planner_scp.ros import convert as rc
+from planner_scp.ros.interface import ZONES_TOPIC, plan_topic
+from planner_scp.ros.params import PlannerSettings
+from planner_scp.ros.qos import LATCHED, LATCHED_SUB, RELIABLE
+from planner_scp.ros.requests import Zones, build_problem
+from planner_scp.ros.runtime import RosRuntime
 from planner_scp.scp.gusto import plan
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen")

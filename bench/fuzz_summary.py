@@ -42,8 +42,8 @@ def node_goals(n: int, seed: int) -> dict[str, Any]:
     from test_fuzz_node import DOCUMENTED, _cases
     from test_planner_node import GOAL, START, Harness
 
-    from planner_scp.ros_env import reserve_domain_id
-    from planner_scp.ros_runtime import RosRuntime
+    from planner_scp.ros.env import reserve_domain_id
+    from planner_scp.ros.runtime import RosRuntime
 
     codes: Counter[str] = Counter()
     hangs = undocumented = 0
@@ -130,7 +130,7 @@ def hypothesis_counts(examples: int) -> dict[str, Any]:
             c3[f"crash {type(exc).__name__}"] += 1
 
     from choreographer_sim import motion
-    from planner_scp import node_logic
+    from planner_scp.ros import params as param_schema
 
     ros_values = st.one_of(st.booleans(), st.integers(-10**7, 10**7), st.floats(allow_nan=True, allow_infinity=True),
                            st.text(max_size=8), st.sampled_from(["cold", "nn", "auto", "fixed", "iss", "granite", ""]),
@@ -139,14 +139,14 @@ def hypothesis_counts(examples: int) -> dict[str, Any]:
 
     @seed(7)
     @cfg
-    @given(st.dictionaries(st.sampled_from([*node_logic.PARAMETERS, "nonsense"]), ros_values, min_size=1, max_size=3))
+    @given(st.dictionaries(st.sampled_from([*param_schema.PARAMETERS, "nonsense"]), ros_values, min_size=1, max_size=3))
     def planner_params(values: dict) -> None:
         try:
-            reasons = [r for n, v in values.items() if (r := node_logic.validate_parameter(n, v))]
+            reasons = [r for n, v in values.items() if (r := param_schema.validate_parameter(n, v))]
             if reasons:
                 c4["rejected_with_reason"] += 1
                 return
-            node_logic.PlannerSettings.from_parameters(values).gusto_config()  # an accepted set must plan
+            param_schema.PlannerSettings.from_parameters(values).gusto_config()  # an accepted set must plan
             c4["accepted"] += 1
         except ProblemError:
             c4["rejected_by_settings"] += 1

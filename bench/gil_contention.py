@@ -60,7 +60,7 @@ def _beside_busy_thread(problems: list, config: GustoConfig, repeats: int) -> li
 
 
 def main() -> None:
-    from planner_scp.node import PLAN_SWITCH_INTERVAL_S
+    from planner_scp.ros.node import PLAN_SWITCH_INTERVAL_S
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)

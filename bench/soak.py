@@ -1,6 +1,6 @@
 """Soak: many plans through the planner_scp node and many closed-loop motions, in ONE process.
 
-One :class:`~choreographer_sim.system.SimSystem` (planner_scp + trapezoidal + simulator +
+One :class:`~choreographer_sim.ros.system.SimSystem` (planner_scp + trapezoidal + simulator +
 choreographer on one loopback-only ROS context, no recorder) and one extra client node:
 
 1. ``--plans`` plan requests published straight to the planner node (``mob/planner_scp/plan/goal``),
@@ -36,7 +36,7 @@ sys.path.insert(1, str(ROOT / "bench"))  # readme_sections, also when imported a
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from planner_scp.ros_env import configure_loopback, reserve_domain_id
+from planner_scp.ros.env import configure_loopback, reserve_domain_id
 
 configure_loopback(0, export_domain=False)
 
@@ -104,8 +104,9 @@ class PlanClient:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
 
-        from planner_scp import ros_convert as rc
-        from planner_scp.node import RELIABLE, plan_topic
+        from planner_scp.ros import convert as rc
+        from planner_scp.ros.interface import plan_topic
+        from planner_scp.ros.qos import RELIABLE
 
         self.rc = rc
         self.cond = threading.Condition()
@@ -147,7 +148,7 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: 
              plan_timeout_s: float = 30.0, motion_timeout_s: float = 60.0, log: Any = None) -> dict[str, Any]:
     """Run the soak (see the module docstring) and return the figures."""
     from choreographer_sim.codes import MotionResponse
-    from choreographer_sim.system import SimSystem
+    from choreographer_sim.ros.system import SimSystem
 
     say = log or (lambda s: None)
     samples: dict[str, dict[str, float]] = {}

@@ -1,14 +1,13 @@
 """choreographer_sim: a stand-in for Astrobee's mobility stack around the planner_scp planner.
 
-* :mod:`choreographer_sim.choreographer` - the choreographer node (motion goals, planner registry,
-  timeouts, parameter push, validation, execution, tolerance checks, replanning);
-* :mod:`choreographer_sim.trapezoidal` / :mod:`choreographer_sim.trapezoidal_node` - Astrobee's
-  baseline trapezoidal planner, registered as the second planner ``trapezoidal``;
-* :mod:`choreographer_sim.simulator` / :mod:`choreographer_sim.sim_node` - the 6-DOF plant,
-  tracking controller and localization model, and the node that publishes their topics;
-* :mod:`choreographer_sim.bag` / :mod:`choreographer_sim.recorder` - rosbag2/MCAP logging of every run;
-* :mod:`choreographer_sim.system` / :mod:`choreographer_sim.main` - everything in one process.
+Logic without ROS, at the top: codes (motion result codes, flight modes), motion (the choreographer's
+parameters and rules), zones, validation (a segment against zones and limits), trapezoidal (Astrobee's
+baseline planner), simulator (the 6-DOF plant, tracking controller and localization model), bag
+(rosbag2/MCAP writing and repair), mission_file (scripted sessions), analysis/ (bags -> tables, figures,
+report), cli (the ``analyze`` and ``mission`` subcommands of ``planner-scp``, an entry point).
 
-The ROS-free modules (codes, zones, validation, trapezoidal, simulator, bag, motion) import no
-ROS package; the dependency runs choreographer_sim -> planner_scp, never back.
+The nodes, in :mod:`choreographer_sim.ros`: choreographer, trapezoidal_node, sim_node, recorder, and
+the one-process system (system, main, mission: the only modules that run the planner node). They take
+topic names, QoS and codes from :mod:`planner_scp.ros.interface` and :mod:`planner_scp.ros.qos`. The
+dependency runs choreographer_sim -> planner_scp, never back.
 """

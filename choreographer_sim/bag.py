@@ -18,10 +18,10 @@ flushes whatever the mcap Writer emits stays in memory (it emits a chunk at each
 each flush writes them and a new tail over the old one in a single write, and
 :meth:`BagWriter.close` writes the real summary. Only a kill inside that one system call can leave
 a torn tail: :func:`repair` (CLI:
-``python -m choreographer_sim.recorder repair <bag>``) then rewrites the file from its intact
+``python -m choreographer_sim.ros.recorder repair <bag>``) then rewrites the file from its intact
 records, like ``mcap recover``, and regenerates metadata.yaml.
 
-ROS-free: the recorder node (choreographer_sim.recorder) feeds it serialized CDR messages.
+ROS-free: the recorder node (choreographer_sim.ros.recorder) feeds it serialized CDR messages.
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _cmd_mission(args: argparse.Namespace) -> int:
-    from choreographer_sim.mission import run_mission_cli
+    from choreographer_sim.ros.mission import run_mission_cli
 
     return run_mission_cli(args)
 

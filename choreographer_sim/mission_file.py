@@ -170,7 +170,7 @@ def _model_path_problem(value: Any) -> str | None:
     """Why ``value`` is not a usable warm-start model prefix (None when it is, or empty = shipped model)."""
     if not isinstance(value, str):
         return f"expected a string (model prefix), got {type(value).__name__}"
-    from planner_scp.node_logic import PARAMETERS
+    from planner_scp.ros.params import PARAMETERS
 
     return PARAMETERS["model_path"].check(value)
 

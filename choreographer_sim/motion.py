@@ -24,7 +24,7 @@ from choreographer_sim.codes import FlightMode, MotionResponse
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.quaternion import angle_between
 from planner_scp.files.environment import load_environment
-from planner_scp.node_logic import ParamSpec
+from planner_scp.ros.params import ParamSpec
 
 
 def _range(lo: float, hi: float, allow: Sequence[float] = ()) -> Any:

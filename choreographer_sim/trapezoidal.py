@@ -22,7 +22,7 @@ import numpy as np
 from planner_scp.core.problem import trapezoid_time
 from planner_scp.core.quaternion import conjugate, multiply, normalize
 from planner_scp.core.segment import Segment, rotation_vector_to_quaternion
-from planner_scp.node_logic import PlanResponse
+from planner_scp.ros.interface import PlanResponse
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from planner_scp.ros_env import configure_loopback
+from planner_scp.ros.env import configure_loopback
 
 configure_loopback(0, export_domain=False)  # loopback profile for every participant of the test process
 

@@ -16,8 +16,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from choreographer_sim.bag import BagWriter, main, repair
-from choreographer_sim.recorder import message_definition
-from planner_scp.ros_env import loopback_environment, reserve_domain_id
+from choreographer_sim.ros.recorder import message_definition
+from planner_scp.ros.env import loopback_environment, reserve_domain_id
 
 ROOT = Path(__file__).resolve().parents[1]
 STORE = get_typestore(Stores.ROS2_KILTED)
@@ -118,8 +118,8 @@ def test_repair_of_a_torn_file(tmp_path: Path, capsys):
 
 CHILD = """
 import sys, time
-from planner_scp.ros_runtime import RosRuntime
-from choreographer_sim.recorder import RecorderNode
+from planner_scp.ros.runtime import RosRuntime
+from choreographer_sim.ros.recorder import RecorderNode
 from geometry_msgs.msg import PoseStamped
 import rclpy
 rt = RosRuntime(domain_id=int(sys.argv[3]))

@@ -20,7 +20,7 @@ from planner_scp.core.problem import Box
 from planner_scp.core.quaternion import angle_between, from_axis_angle
 from planner_scp.files.environment import load_environment
 from planner_scp.files.resources import config_dir
-from planner_scp.node_logic import PlanResponse
+from planner_scp.ros.interface import PlanResponse
 
 NOMINAL = flight_modes()["nominal"]
 I = (0.0, 0.0, 0.0, 1.0)
@@ -223,7 +223,7 @@ def test_bad_zone_file(tmp_path):
 def test_trapezoidal_segments_survive_the_wire_for_many_moves():
     """Setpoint times stay distinct after nanosecond rounding and accelerations integrate into the
     next setpoint, for seeded random moves (a near-duplicate time once slipped through)."""
-    from planner_scp import ros_convert as rc
+    from planner_scp.ros import convert as rc
 
     rng = np.random.default_rng(7)
     zones = default_zones("iss")

@@ -28,12 +28,13 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from choreographer_sim.codes import MotionResponse, MotionState
-from choreographer_sim.system import SimSystem, to_parameters
-from planner_scp import ros_convert as rc
+from choreographer_sim.ros.system import SimSystem, to_parameters
 from planner_scp.core.quaternion import angle_between
 from planner_scp.core.segment import Segment
-from planner_scp.node import LATCHED, REGISTER_TOPIC, RELIABLE, plan_topic
-from planner_scp.ros_env import reserve_domain_id
+from planner_scp.ros import convert as rc
+from planner_scp.ros.env import reserve_domain_id
+from planner_scp.ros.interface import REGISTER_TOPIC, plan_topic
+from planner_scp.ros.qos import LATCHED, RELIABLE
 
 START = (10.9, -7.0, 4.9)
 GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from ros_helpers import hard_timeout
 
-from planner_scp import ros_env
+from planner_scp.ros import env as ros_env
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = {"d": "http://www.eprosima.com"}
@@ -60,7 +60,7 @@ def test_domain_leases_are_exclusive():
 
 CHILD = """
 import os, sys, time
-from planner_scp.ros_runtime import RosRuntime
+from planner_scp.ros.runtime import RosRuntime
 import rclpy
 from std_msgs.msg import String
 d = int(sys.argv[1])

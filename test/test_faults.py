@@ -25,8 +25,8 @@ import numpy as np
 from ros_helpers import hard_timeout, wait_for
 
 from choreographer_sim.codes import MotionResponse
-from choreographer_sim.system import SimSystem, to_parameters
-from planner_scp.ros_env import loopback_environment, reserve_domain_id
+from choreographer_sim.ros.system import SimSystem, to_parameters
+from planner_scp.ros.env import loopback_environment, reserve_domain_id
 
 ROOT = Path(__file__).resolve().parents[1]
 START = (10.9, -7.0, 4.9)
@@ -49,7 +49,7 @@ def _stop(proc: subprocess.Popen) -> None:
 def test_planner_killed_mid_plan_fails_the_plan_within_the_watchdog_and_the_system_goes_on():
     with hard_timeout(80), reserve_domain_id() as lease:
         env = loopback_environment(lease.domain_id)
-        planner = subprocess.Popen([sys.executable, "-m", "planner_scp.node", "--ros-args", "-p", "num_knots:=30"],
+        planner = subprocess.Popen([sys.executable, "-m", "planner_scp.ros.node", "--ros-args", "-p", "num_knots:=30"],
                                    env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             chor = {"timeout_plan_deadline": 30.0, "timeout_plan_response": 3.0, "plan_num_knots": 600}

@@ -10,12 +10,12 @@ import numpy as np
 from ros_helpers import hard_timeout, wait_for
 from test_planner_node import GOAL, START, Harness
 
-from planner_scp import node_logic
-from planner_scp import ros_convert as rc
-from planner_scp.ros_env import reserve_domain_id
-from planner_scp.ros_runtime import RosRuntime
+from planner_scp.ros import convert as rc
+from planner_scp.ros.env import reserve_domain_id
+from planner_scp.ros.interface import PlanResponse
+from planner_scp.ros.runtime import RosRuntime
 
-DOCUMENTED = {int(c) for c in node_logic.PlanResponse}
+DOCUMENTED = {int(c) for c in PlanResponse}
 BAD = [float("nan"), float("inf"), -float("inf"), 1e30, -1e30, 0.0]
 
 
@@ -71,7 +71,7 @@ def test_fuzzed_goals_all_answered_then_node_still_plans():
         wait_for(lambda: all(h.statuses(g) for g in flood), 90, "statuses of the flood")
         codes = [int(h.statuses(g)[0]["response"]) for g in flood]
         assert set(codes) <= DOCUMENTED and codes[-1] == 1
-        assert codes.count(int(node_logic.PlanResponse.PREEMPTED)) >= 1
+        assert codes.count(int(PlanResponse.PREEMPTED)) >= 1
         # reordered stamps: an older stamp after a newer one is still a goal of its own
         h._ns += 10_000_000
         newer = h.send([START, GOAL])

@@ -13,12 +13,14 @@ import pytest
 from ros_helpers import hard_timeout
 from test_planner_node import FAR_GOAL, START, Harness
 
-from planner_scp import node_logic
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.problem import MAX_KNOTS, MAX_OBSTACLES, MIN_KNOTS, Box
 from planner_scp.files.problem_file import problem_from_dict
-from planner_scp.ros_env import reserve_domain_id
-from planner_scp.ros_runtime import RosRuntime
+from planner_scp.ros.env import reserve_domain_id
+from planner_scp.ros.interface import GoalId
+from planner_scp.ros.params import PlannerSettings, validate_parameter
+from planner_scp.ros.requests import PlanRequest, PoseIn, Zones, build_problem
+from planner_scp.ros.runtime import RosRuntime
 
 BASE = {"environment": "iss", "start": {"position": [10.9, -7.0, 4.9], "orientation": [0, 0, 0, 1]},
         "goal": {"position": [11.2, -6.8, 5.0], "orientation": [0, 0, 0, 1]}}
@@ -30,7 +32,7 @@ def _boxes(n: int) -> list[dict]:
 
 def test_documented_values():
     assert (MIN_KNOTS, MAX_KNOTS, MAX_OBSTACLES) == (4, 2000, 64)
-    from planner_scp.node import RELIABLE
+    from planner_scp.ros.qos import RELIABLE
 
     assert RELIABLE.depth == 100
 
@@ -49,15 +51,14 @@ def test_problem_file_limits_named():
 
 
 def test_node_limits_enforced():
-    assert node_logic.validate_parameter("num_knots", MAX_KNOTS) is None
-    assert "num_knots" in (node_logic.validate_parameter("num_knots", MAX_KNOTS + 1) or "")
-    settings = node_logic.PlannerSettings.from_parameters({"num_knots": 20})
-    zones = node_logic.Zones(keep_out=tuple(Box.from_corners(b["min"], b["max"], f"k{i}")
-                                            for i, b in enumerate(_boxes(MAX_OBSTACLES + 1))))
-    req = node_logic.PlanRequest(node_logic.GoalId(1, 0), "world",
-                                 (node_logic.PoseIn(*START), node_logic.PoseIn(*FAR_GOAL)))
+    assert validate_parameter("num_knots", MAX_KNOTS) is None
+    assert "num_knots" in (validate_parameter("num_knots", MAX_KNOTS + 1) or "")
+    settings = PlannerSettings.from_parameters({"num_knots": 20})
+    zones = Zones(keep_out=tuple(Box.from_corners(b["min"], b["max"], f"k{i}")
+                                 for i, b in enumerate(_boxes(MAX_OBSTACLES + 1))))
+    req = PlanRequest(GoalId(1, 0), "world", (PoseIn(*START), PoseIn(*FAR_GOAL)))
     with pytest.raises(ProblemError, match="65 keep-out zones; at most 64"):
-        node_logic.build_problem(req, settings, zones)
+        build_problem(req, settings, zones)
 
 
 def test_node_answers_beyond_the_limits_with_the_reason():

@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from choreographer_sim.analysis.report import analyze
-from choreographer_sim.mission import MissionRunner
 from choreographer_sim.mission_file import MissionError, load_mission, mission_from_dict
+from choreographer_sim.ros.mission import MissionRunner
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "test" / "data" / "short_mission_fault.yaml"

@@ -8,14 +8,25 @@ import numpy as np
 import pytest
 import yaml
 
-from planner_scp import node_logic as nl
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.problem import Box
 from planner_scp.core.result import PlanResult, PlanStatus
 from planner_scp.core.segment import Segment
 from planner_scp.files.environment import load_environment
 from planner_scp.files.resources import config_dir
-from planner_scp.node_logic import GoalId, PlanRequest, PlanResponse, PoseIn, Zones
+from planner_scp.ros.guess_policy import choose_initial_guess, preload_initial_guess
+from planner_scp.ros.interface import GoalId, PlanResponse, level_for
+from planner_scp.ros.params import PARAMETERS, PlannerSettings, params_yaml, validate_parameter
+from planner_scp.ros.requests import (
+    PlanRequest,
+    PoseIn,
+    Zones,
+    already_there,
+    build_problem,
+    check_request,
+    response_for,
+)
+from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
 
 START = PoseIn((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
@@ -26,14 +37,19 @@ def request(*poses: PoseIn, frame: str = "world") -> PlanRequest:
     return PlanRequest(GoalId(1, 2), frame, tuple(poses))
 
 
-def test_code_defaults_equal_the_shipped_params_file():
-    data = yaml.safe_load((config_dir() / "planner_scp.yaml").read_text())
-    values = data["planner_scp"]["ros__parameters"]
-    assert set(values) == set(nl.PARAMETERS)
-    for name, spec in nl.PARAMETERS.items():
+def test_the_shipped_params_file_is_the_schema_and_solver_defaults_are_gustos():
+    text = (config_dir() / "planner_scp.yaml").read_text()
+    assert text == params_yaml(), "config/planner_scp.yaml is stale: python -m planner_scp.ros.params > it"
+    values = yaml.safe_load(text)["planner_scp"]["ros__parameters"]
+    assert set(values) == set(PARAMETERS)
+    gusto = GustoConfig()
+    for name, spec in PARAMETERS.items():
         assert values[name] == spec.default, name
         assert type(values[name]) is type(spec.default), f"{name}: write {spec.default!r} with its type"
-        assert nl.validate_parameter(name, spec.default) is None, name
+        assert validate_parameter(name, spec.default) is None, name
+        if spec.gusto_field and name != "max_time":  # the node's own time budget; the core has none
+            assert spec.default == getattr(gusto, spec.gusto_field), name
+    assert PlannerSettings.from_parameters({}).gusto_config() == gusto.with_overrides({"time_limit_s": 10.0})
 
 
 @pytest.mark.parametrize(("name", "value", "reason"), [
@@ -52,38 +68,38 @@ def test_code_defaults_equal_the_shipped_params_file():
     ("no_such_parameter", 1, "unknown parameter"),
 ])
 def test_bad_parameter_values_are_rejected_with_the_reason(name, value, reason):
-    got = nl.validate_parameter(name, value)
+    got = validate_parameter(name, value)
     assert got is not None and reason in got, got
 
 
 def test_model_path_is_a_weights_and_sidecar_prefix(tmp_path):
     prefix = tmp_path / "m"
     (tmp_path / "m.pt").write_bytes(b"")
-    assert "m.json missing" in nl.validate_parameter("model_path", str(prefix))
+    assert "m.json missing" in validate_parameter("model_path", str(prefix))
     (tmp_path / "m.json").write_text("{}")
     for name in (str(prefix), str(prefix) + ".pt", str(prefix) + ".json"):
-        assert nl.validate_parameter("model_path", name) is None, name
+        assert validate_parameter("model_path", name) is None, name
 
 
 def test_settings_snapshot_and_gusto_config():
-    s = nl.PlannerSettings.from_parameters({"max_iterations": 7, "osqp_eps_abs": 1e-4, "max_time": 2})
+    s = PlannerSettings.from_parameters({"max_iterations": 7, "osqp_eps_abs": 1e-4, "max_time": 2})
     assert s.max_iterations == 7 and s.max_time == 2.0 and isinstance(s.max_time, float)
     cfg = s.gusto_config()
     assert cfg.max_iterations == 7 and cfg.osqp_eps_abs == 1e-4 and cfg.time_limit_s == 2.0
     with pytest.raises(ProblemError, match="max_iterations"):
-        nl.PlannerSettings.from_parameters({"max_iterations": -3})
+        PlannerSettings.from_parameters({"max_iterations": -3})
     assert cfg.dual_warm_start and cfg.dual_restart  # the core's defaults
-    flight = nl.PlannerSettings.from_parameters({"dual_warm_start": False, "dual_restart": False}).gusto_config()
+    flight = PlannerSettings.from_parameters({"dual_warm_start": False, "dual_restart": False}).gusto_config()
     assert not flight.dual_warm_start and not flight.dual_restart
     with pytest.raises(ProblemError, match="dual_warm_start must be a bool"):
-        nl.PlannerSettings.from_parameters({"dual_warm_start": 1})
+        PlannerSettings.from_parameters({"dual_warm_start": 1})
     assert cfg.equality_start and cfg.equality_start_max_knots == 200  # the core's defaults
-    off = nl.PlannerSettings.from_parameters({"equality_start": False, "equality_start_max_knots": 50}).gusto_config()
+    off = PlannerSettings.from_parameters({"equality_start": False, "equality_start_max_knots": 50}).gusto_config()
     assert not off.equality_start and off.equality_start_max_knots == 50
     with pytest.raises(ProblemError, match="equality_start must be a bool"):
-        nl.PlannerSettings.from_parameters({"equality_start": "yes"})
+        PlannerSettings.from_parameters({"equality_start": "yes"})
     with pytest.raises(ProblemError, match="equality_start_max_knots"):
-        nl.PlannerSettings.from_parameters({"equality_start_max_knots": -1})
+        PlannerSettings.from_parameters({"equality_start_max_knots": -1})
 
 
 @pytest.mark.parametrize(("req", "code", "text"), [
@@ -99,38 +115,38 @@ def test_settings_snapshot_and_gusto_config():
     (request(START, PoseIn(GOAL.position, (0.0, 0.0, 0.0, 0.0))), PlanResponse.BAD_ARGUMENTS, "unit quaternion"),
 ])
 def test_malformed_requests(req, code, text):
-    rej = nl.check_request(req)
+    rej = check_request(req)
     assert rej is not None and rej.code is code and text in rej.message, rej
 
 
 def test_well_formed_request_and_already_there():
-    assert nl.check_request(request(START, GOAL)) is None
-    assert nl.check_request(request(START, PoseIn(GOAL.position, GOAL.orientation, "world"))) is None
-    assert nl.already_there(request(START, PoseIn((10.9005, -7.0, 4.9), START.orientation)))
-    assert not nl.already_there(request(START, GOAL))
+    assert check_request(request(START, GOAL)) is None
+    assert check_request(request(START, PoseIn(GOAL.position, GOAL.orientation, "world"))) is None
+    assert already_there(request(START, PoseIn((10.9005, -7.0, 4.9), START.orientation)))
+    assert not already_there(request(START, GOAL))
 
 
 def test_build_problem_follows_settings_and_zones():
-    s = nl.PlannerSettings.from_parameters({"num_knots": 0, "time_step_s": 0.5, "robot_radius": 0.2})
+    s = PlannerSettings.from_parameters({"num_knots": 0, "time_step_s": 0.5, "robot_radius": 0.2})
     keep_in = (Box.from_corners([10.0, -8.0, 4.0], [12.0, -5.0, 6.0]), Box.from_corners([10.5, -9.0, 4.5], [11.5, -7.5, 5.5]))
     keep_out = (Box.from_corners([10.95, -6.95, 4.3], [11.05, -6.85, 4.4]),)
-    p = nl.build_problem(request(START, GOAL), s, Zones(keep_in, keep_out))
+    p = build_problem(request(START, GOAL), s, Zones(keep_in, keep_out))
     assert p.num_knots == math.ceil(p.horizon_s / 0.5 - 1e-9) and p.robot_radius == 0.2
     # START and GOAL both lie in the first keep-in box: that box (inside the union) bounds the plan
     np.testing.assert_allclose(p.environment.keep_in.lo, [10.0, -8.0, 4.0])
     np.testing.assert_allclose(p.environment.keep_in.hi, [12.0, -5.0, 6.0])
     # ends in different boxes: the bounding box of the keep-ins (the flight planner's bounds)
-    across = nl.build_problem(request(START, PoseIn((11.0, -8.6, 5.0), START.orientation)), s, Zones(keep_in, keep_out))
+    across = build_problem(request(START, PoseIn((11.0, -8.6, 5.0), START.orientation)), s, Zones(keep_in, keep_out))
     np.testing.assert_allclose(across.environment.keep_in.lo, [10.0, -9.0, 4.0])
     assert len(p.obstacles) == 1
-    fixed = nl.PlannerSettings.from_parameters({"horizon_rule": "fixed", "horizon_s": 30.0, "num_knots": 40})
-    p2 = nl.build_problem(request(START, GOAL), fixed, Zones())
+    fixed = PlannerSettings.from_parameters({"horizon_rule": "fixed", "horizon_s": 30.0, "num_knots": 40})
+    p2 = build_problem(request(START, GOAL), fixed, Zones())
     assert p2.horizon_s == 30.0 and p2.num_knots == 40 and p2.environment.keep_in == load_environment("iss").keep_in
     with pytest.raises(ProblemError, match="time_step_s"):
-        nl.build_problem(request(START, GOAL), nl.PlannerSettings.from_parameters(
+        build_problem(request(START, GOAL), PlannerSettings.from_parameters(
             {"num_knots": 0, "time_step_s": 0.001}), Zones())
     with pytest.raises(ProblemError, match="goal.position"):
-        nl.build_problem(request(START, PoseIn((30.0, -6.8, 5.0), GOAL.orientation)), s, Zones())
+        build_problem(request(START, PoseIn((30.0, -6.8, 5.0), GOAL.orientation)), s, Zones())
 
 
 def test_response_codes_never_report_a_failure_as_zero():
@@ -138,16 +154,16 @@ def test_response_codes_never_report_a_failure_as_zero():
                PlanStatus.CANCELLED: PlanResponse.CANCELLED, PlanStatus.FAILED: PlanResponse.NO_PATH_EXISTS,
                PlanStatus.INFEASIBLE: PlanResponse.NO_PATH_EXISTS, PlanStatus.MAX_ITERATIONS: PlanResponse.NO_PATH_EXISTS}
     for status, code in mapping.items():
-        got, message = nl.response_for(PlanResult(status=status, message="why"))
+        got, message = response_for(PlanResult(status=status, message="why"))
         assert got is code and "why" in message
-    assert nl.level_for(PlanResponse.SUCCESS) == 0 and nl.level_for(PlanResponse.ALREADY_THERE) == 0
-    assert nl.level_for(PlanResponse.PREEMPTED) == 1 and nl.level_for(PlanResponse.CANCELLED) == 1
-    assert nl.level_for(PlanResponse.BAD_ARGUMENTS) == 2
+    assert level_for(PlanResponse.SUCCESS) == 0 and level_for(PlanResponse.ALREADY_THERE) == 0
+    assert level_for(PlanResponse.PREEMPTED) == 1 and level_for(PlanResponse.CANCELLED) == 1
+    assert level_for(PlanResponse.BAD_ARGUMENTS) == 2
 
 
 def test_cold_guess_passes_through_and_a_missing_learned_guess_falls_back(monkeypatch):
-    p = nl.build_problem(request(START, GOAL), nl.PlannerSettings.from_parameters({"num_knots": 20}), Zones())
-    assert nl.choose_initial_guess(p, "cold") == ("cold", "cold", "")
+    p = build_problem(request(START, GOAL), PlannerSettings.from_parameters({"num_knots": 20}), Zones())
+    assert choose_initial_guess(p, "cold") == ("cold", "cold", "")
     from planner_scp.guesses import registry
 
     def broken(problem):
@@ -155,7 +171,7 @@ def test_cold_guess_passes_through_and_a_missing_learned_guess_falls_back(monkey
 
     registry.load_plugins()
     monkeypatch.setitem(registry._PROVIDERS, "nn", broken)
-    guess, kind, note = nl.choose_initial_guess(p, "nn")
+    guess, kind, note = choose_initial_guess(p, "nn")
     assert guess == "cold" and kind == "cold" and "FileNotFoundError" in note
 
 
@@ -166,14 +182,14 @@ def test_preload_loads_the_learned_model_once_and_a_broken_one_is_a_note(monkeyp
     real = ws.load_model
     monkeypatch.setattr(ws, "load_model", lambda key: loaded.append(key) or real(key))
     monkeypatch.setattr(ws, "_CACHE", {})
-    assert nl.preload_initial_guess("cold") == "" and loaded == []
-    assert nl.preload_initial_guess("nn_set") == ""
+    assert preload_initial_guess("cold") == "" and loaded == []
+    assert preload_initial_guess("nn_set") == ""
     assert loaded == [str(ws.default_set_model_path())]
-    p = nl.build_problem(request(START, GOAL), nl.PlannerSettings.from_parameters({"num_knots": 20}), Zones())
-    guess, kind, note = nl.choose_initial_guess(p, "nn_set")
+    p = build_problem(request(START, GOAL), PlannerSettings.from_parameters({"num_knots": 20}), Zones())
+    guess, kind, note = choose_initial_guess(p, "nn_set")
     assert kind == "nn_set" and note == "" and guess.is_finite()
     assert len(loaded) == 1  # the first plan loads nothing more
-    note = nl.preload_initial_guess("nn", str(tmp_path / "missing"))
+    note = preload_initial_guess("nn", str(tmp_path / "missing"))
     assert "nn initial guess not loaded" in note and "fall back to cold" in note
     with pytest.raises(ValueError, match="unknown initial guess kind 'rrt'"):
         ws.preload("rrt")
@@ -201,7 +217,7 @@ def test_segment_from_a_gusto_trajectory(iss_translation):
 
 
 def test_messages_round_trip():
-    from planner_scp import ros_convert as rc
+    from planner_scp.ros import convert as rc
 
     seg = Segment(t=np.array([0.0, 0.5, 1.25]), position=np.random.default_rng(1).normal(size=(3, 3)),
                   orientation=np.tile([0.0, 0.0, 0.0, 1.0], (3, 1)), velocity=np.ones((3, 3)),
@@ -225,7 +241,7 @@ def test_fast_segment_serialization_matches_rclpy():
     from rclpy.serialization import deserialize_message, serialize_message
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from planner_scp import ros_convert as rc
+    from planner_scp.ros import convert as rc
 
     rng = np.random.default_rng(5)
     for k in (0, 1, 2, 7, 101):

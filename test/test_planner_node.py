@@ -22,17 +22,19 @@ from ros_helpers import hard_timeout, make_collector, wait_for
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from choreographer_sim.system import to_parameters
-from planner_scp import node_logic
-from planner_scp import ros_convert as rc
-from planner_scp.node import LATCHED_SUB, PLAN_SWITCH_INTERVAL_S, RELIABLE, PlannerNode, plan_topic
-from planner_scp.ros_env import reserve_domain_id
-from planner_scp.ros_runtime import RosRuntime
+from choreographer_sim.ros.system import to_parameters
+from planner_scp.ros import convert as rc
+from planner_scp.ros.env import reserve_domain_id
+from planner_scp.ros.interface import PlanResponse, plan_topic
+from planner_scp.ros.node import PLAN_SWITCH_INTERVAL_S, PlannerNode
+from planner_scp.ros.params import PARAMETERS
+from planner_scp.ros.qos import LATCHED_SUB, RELIABLE
+from planner_scp.ros.runtime import RosRuntime
 
 START = ((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
 GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
 FAR_GOAL = ((11.4, -6.0, 5.2), (0.0, 0.0, 0.258819, 0.9659258))
-KINDS = {n: s.kind for n, s in node_logic.PARAMETERS.items()}
+KINDS = {n: s.kind for n, s in PARAMETERS.items()}
 
 
 class Harness:
@@ -148,6 +150,7 @@ def test_preempt_and_cancel():
         assert st["response"] == "0" and st["response_name"] == "PREEMPTED" and fast in st["_message"]
         st2 = h.status(fast, 30.0)
         assert st2["response"] == "1" and st2["num_knots"] == "30"
+        wait_for(lambda: h.results(fast), 10.0, "the fast plan's result")  # another topic: may trail the status
         assert not h.results(slow) and len(h.results(fast)) == 1
 
         assert [r.successful for r in h.set_parameters(num_knots=300)] == [True]
@@ -208,7 +211,7 @@ def test_malformed_goals(poses, frame, code, text):
         gid = h.send(poses, frame)
         st = h.status(gid)
         assert int(st["response"]) == code and text in st["_message"], st
-        assert st["_level"] == 2 and st["response_name"] == node_logic.PlanResponse(code).name
+        assert st["_level"] == 2 and st["response_name"] == PlanResponse(code).name
         assert not h.results(gid)
         # the node still plans afterwards
         assert h.status(h.send([START, GOAL]))["response"] == "1"

@@ -139,7 +139,8 @@ def test_shipped_set_model_warm_start_converges_on_two_obstacles():
 
 
 def test_node_parameter_selects_and_validates_the_guess():
-    from planner_scp.node_logic import choose_initial_guess, validate_parameter
+    from planner_scp.ros.guess_policy import choose_initial_guess
+    from planner_scp.ros.params import validate_parameter
 
     assert validate_parameter("initial_guess", "nn_set") is None
     reason = validate_parameter("initial_guess", "nn_sett")
@@ -164,8 +165,8 @@ def _mission(**changes) -> dict:
 
 
 def test_mission_file_selects_and_validates_the_guess():
-    from choreographer_sim.mission import PUSHED
     from choreographer_sim.mission_file import MissionError, mission_from_dict
+    from choreographer_sim.ros.mission import PUSHED
 
     m = mission_from_dict(_mission(modes={"cold": "cold", "warm": "nn_set"},
                                    defaults={"model_path": str(models_dir() / "default")}))

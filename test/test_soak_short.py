@@ -52,8 +52,8 @@ def test_back_to_back_motions_see_the_newest_pose():
     from ros_helpers import wait_for
 
     from choreographer_sim.codes import MotionResponse
-    from choreographer_sim.system import SimSystem
-    from planner_scp.ros_env import reserve_domain_id
+    from choreographer_sim.ros.system import SimSystem
+    from planner_scp.ros.env import reserve_domain_id
 
     soak = _soak_module()
     lags = []

@@ -12,7 +12,7 @@ Astrobee's ``FlightUtil::Resample`` integrates it): exact for the translational 
 integrator under GuSTO's zero-order-hold force, and second-order accurate for the attitude.
 The last setpoint carries zero twist and acceleration, as in the flight planner.
 
-ROS-free: the node converts it to trajectory_msgs/MultiDOFJointTrajectory (see ros_convert).
+ROS-free: the node converts it to trajectory_msgs/MultiDOFJointTrajectory (see planner_scp.ros.convert).
 """
 
 from __future__ import annotations

@@ -30,16 +30,17 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Header
 
 from choreographer_sim import motion
-from choreographer_sim.choreographer import ChoreographerNode
-from choreographer_sim.recorder import RecorderNode
-from choreographer_sim.sim_node import SimulatorNode
-from choreographer_sim.trapezoidal_node import TrapezoidalPlannerNode
-from planner_scp import node_logic
-from planner_scp import ros_convert as rc
+from choreographer_sim.ros.choreographer import ChoreographerNode
+from choreographer_sim.ros.recorder import RecorderNode
+from choreographer_sim.ros.sim_node import SimulatorNode
+from choreographer_sim.ros.trapezoidal_node import TrapezoidalPlannerNode
 from planner_scp.files.resources import config_dir
-from planner_scp.node import RELIABLE, PlannerNode
-from planner_scp.node_logic import GoalId
-from planner_scp.ros_runtime import RosRuntime
+from planner_scp.ros import convert as rc
+from planner_scp.ros.interface import GoalId
+from planner_scp.ros.node import PlannerNode
+from planner_scp.ros.params import PARAMETERS as PLANNER_PARAMETERS
+from planner_scp.ros.qos import RELIABLE
+from planner_scp.ros.runtime import RosRuntime
 
 #: Topics a run records (wait_ready waits until the recorder has each one).
 CORE_TOPICS = ("/mob/motion/result", "/mob/state", "/loc/pose", "/loc/truth/pose", "/gnc/ekf", "/gnc/ctl/command",
@@ -142,7 +143,7 @@ class SimSystem:
         ctx = self.runtime.context
         try:
             self.recorder = self.runtime.add(RecorderNode(bag_root, run_id, context=ctx)) if record else None
-            planner_kinds = {n: s.kind for n, s in node_logic.PARAMETERS.items()}
+            planner_kinds = {n: s.kind for n, s in PLANNER_PARAMETERS.items()}
             self.planner = self.runtime.add(PlannerNode(
                 context=ctx, parameter_overrides=to_parameters(planner_params, planner_kinds))) if with_planner else None
             self.trapezoidal = self.runtime.add(TrapezoidalPlannerNode(

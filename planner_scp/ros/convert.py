@@ -32,7 +32,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.problem import Box
 from planner_scp.core.segment import Segment
-from planner_scp.node_logic import GoalId, PlanRequest, PoseIn, Zones, format_value
+from planner_scp.ros.interface import GoalId, format_value
+from planner_scp.ros.requests import PlanRequest, PoseIn, Zones
 
 JOINT_NAME = "body"
 NS_KEEPIN = "keepin"

@@ -23,9 +23,10 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from choreographer_sim.trapezoidal import TrapezoidalSettings, plan_trapezoidal
-from planner_scp import ros_convert as rc
-from planner_scp.node import LATCHED, REGISTER_TOPIC, RELIABLE, plan_topic
-from planner_scp.node_logic import PlanResponse, check_request, level_for
+from planner_scp.ros import convert as rc
+from planner_scp.ros.interface import REGISTER_TOPIC, PlanResponse, level_for, plan_topic
+from planner_scp.ros.qos import LATCHED, RELIABLE
+from planner_scp.ros.requests import check_request
 
 NAME = "trapezoidal"
 DESCRIPTION = "Trapezoidal path planner"

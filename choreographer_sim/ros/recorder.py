@@ -13,7 +13,7 @@ from the ``.msg`` files installed with the message packages; the type hash is th
 publishers announce (RIHS01), so ``ros2 bag info`` and rosbags' AnyReader both read the bag.
 
 Crash safety is the bag writer's: see :mod:`choreographer_sim.bag`. ``python -m
-choreographer_sim.recorder repair <bag>`` fixes a bag torn by a kill during a flush.
+choreographer_sim.ros.recorder repair <bag>`` fixes a bag torn by a kill during a flush.
 """
 
 from __future__ import annotations
@@ -205,7 +205,7 @@ class RecorderNode(Node):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m choreographer_sim.recorder repair <bag_dir>`` (same as ``python -m choreographer_sim.bag``)."""
+    """``python -m choreographer_sim.ros.recorder repair <bag_dir>`` (same as ``python -m choreographer_sim.bag``)."""
     return bag_main(argv)
 
 

@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from typing import TypeVar
 
-from planner_scp.ros_env import configure_loopback
+from planner_scp.ros.env import configure_loopback
 
 N = TypeVar("N")
 

@@ -59,12 +59,12 @@ from choreographer_sim.simulator import (
     TrackingErrors,
 )
 from choreographer_sim.zones import boxes_from_flat
-from planner_scp import ros_convert as rc
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.quaternion import conjugate, rotate
 from planner_scp.core.segment import Segment, Setpoint
 from planner_scp.files.environment import load_environment
-from planner_scp.node import LATCHED, RELIABLE
+from planner_scp.ros import convert as rc
+from planner_scp.ros.qos import LATCHED, RELIABLE
 
 TICK_PERIOD_S = 0.01
 TELEMETRY = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,

@@ -82,7 +82,7 @@ class _Telemetry:
         from diagnostic_msgs.msg import DiagnosticStatus
         from nav_msgs.msg import Odometry
 
-        from planner_scp.node import RELIABLE
+        from planner_scp.ros.qos import RELIABLE
 
         self.lock = threading.Lock()
         self.last_status: dict[str, str] = {}
@@ -105,7 +105,7 @@ class _Telemetry:
 
 
 class MissionRunner:
-    """Flies one :class:`Mission` on a :class:`choreographer_sim.system.SimSystem`."""
+    """Flies one :class:`Mission` on a :class:`choreographer_sim.ros.system.SimSystem`."""
 
     def __init__(self, mission: Mission, bag_root: str | Path = "bags", real_time_factor: float = 10.0,
                  domain_id: int | None = None, out: Callable[[str], None] = print, leg_timeout_s: float = 600.0,
@@ -121,13 +121,13 @@ class MissionRunner:
 
     # ------------------------------------------------------------------ helpers
     def _event(self, event: str, message: str = "", **values: Any) -> None:
-        from planner_scp import ros_convert as rc
+        from planner_scp.ros import convert as rc
 
         msg = rc.make_status("mission", 0, message or event, {"event": event, **values}, "mission")
         self._pub_event.publish(msg)
 
     def _set(self, node: Any, values: dict[str, Any]) -> None:
-        from choreographer_sim.system import to_parameters
+        from choreographer_sim.ros.system import to_parameters
 
         results = node.set_parameters(to_parameters(values))
         bad = [f"{name}: {r.reason}" for name, r in zip(values, results) if not r.successful]
@@ -141,7 +141,7 @@ class MissionRunner:
         own default (the model path: the shipped model of the chosen guess), so that an override of
         an earlier trajectory (an iteration limit, a model) cannot silently carry over to this one.
         """
-        from planner_scp.node_logic import PARAMETERS as PLANNER_PARAMETERS
+        from planner_scp.ros.params import PARAMETERS as PLANNER_PARAMETERS
 
         params = {**self.mission.defaults, **overrides, "initial_guess": initial_guess}
         if "time_step_s" in params and "num_knots" not in params:
@@ -189,8 +189,8 @@ class MissionRunner:
     # ------------------------------------------------------------------ the session
     def run(self, only: Sequence[str] | None = None) -> MissionSummary:
         from choreographer_sim.bag import new_run_id
-        from choreographer_sim.system import CORE_TOPICS, SimSystem
-        from planner_scp.node import RELIABLE
+        from choreographer_sim.ros.system import CORE_TOPICS, SimSystem
+        from planner_scp.ros.qos import RELIABLE
 
         m = self.mission
         t0 = time.monotonic()

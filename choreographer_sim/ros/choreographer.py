@@ -65,12 +65,12 @@ from choreographer_sim import motion
 from choreographer_sim.codes import FlightMode, MotionResponse, MotionState, flight_modes, level_for
 from choreographer_sim.validation import check_segment
 from choreographer_sim.zones import ZoneSet, boxes_from_flat, default_zones, load_zones
-from planner_scp import ros_convert as rc
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.segment import Segment
 from planner_scp.files.environment import load_environment
-from planner_scp.node import LATCHED, LATCHED_SUB, REGISTER_TOPIC, RELIABLE, ZONES_TOPIC, plan_topic
-from planner_scp.node_logic import GoalId, PlanResponse
+from planner_scp.ros import convert as rc
+from planner_scp.ros.interface import REGISTER_TOPIC, ZONES_TOPIC, GoalId, PlanResponse, plan_topic
+from planner_scp.ros.qos import LATCHED, LATCHED_SUB, RELIABLE
 
 #: loc/pose subscription: reliable, keep only the newest sample.
 LATEST_POSE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,

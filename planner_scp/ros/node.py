@@ -39,64 +39,38 @@ from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from planner_scp import ros_convert as rc
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.result import IterationRecord
 from planner_scp.core.segment import Segment
 from planner_scp.files.environment import load_environment
-from planner_scp.node_logic import (
-    PARAMETERS,
+from planner_scp.ros import convert as rc
+from planner_scp.ros.env import configure_loopback
+from planner_scp.ros.guess_policy import choose_initial_guess, preload_initial_guess
+from planner_scp.ros.interface import (
     PLANNER_DESCRIPTION,
     PLANNER_NAME,
-    PlannerSettings,
-    PlanRequest,
+    REGISTER_TOPIC,
+    ZONES_TOPIC,
     PlanResponse,
-    Zones,
-    already_there,
-    build_problem,
-    check_request,
-    choose_initial_guess,
     level_for,
-    preload_initial_guess,
-    response_for,
-    validate_parameter,
+    plan_topic,
 )
-from planner_scp.ros_env import configure_loopback
+from planner_scp.ros.params import PARAMETERS, PlannerSettings, validate_parameter
+from planner_scp.ros.qos import LATCHED, LATCHED_SUB, RELIABLE
+from planner_scp.ros.requests import PlanRequest, Zones, already_there, build_problem, check_request, response_for
 
-#: QoS of the request/answer topics: reliable, volatile, a few deep.
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-                      history=HistoryPolicy.KEEP_LAST)
-#: Latched topics (registration, zones, current segment): late joiners get the last message.
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     history=HistoryPolicy.KEEP_LAST)
-#: Subscribers of latched topics keep more than one sample: several writers (e.g. every planner on
-#: mob/planner/register) deliver their last message at once, and a depth of 1 would drop all but one.
-LATCHED_SUB = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                         history=HistoryPolicy.KEEP_LAST)
 FEEDBACK_PERIOD_S = 0.5
 _PARAM_TYPES = {"bool": ParameterType.PARAMETER_BOOL, "int": ParameterType.PARAMETER_INTEGER,
                 "double": ParameterType.PARAMETER_DOUBLE, "string": ParameterType.PARAMETER_STRING}
-
-
-def plan_topic(name: str, leaf: str) -> str:
-    """``mob/planner_<name>/plan/<leaf>``: the topics of planner ``name`` (Astrobee's action name + leaf)."""
-    return f"mob/planner_{name}/plan/{leaf}"
-
-
-REGISTER_TOPIC = "mob/planner/register"
-ZONES_TOPIC = "mob/mapper/zones"
-
-
 #: CPython's GIL switch interval in a process that runs the planner (lowered, never raised, when a
 #: PlannerNode starts; process-wide). A plan releases and re-takes the GIL hundreds of times (numpy
 #: loops, SuperLU, OSQP calls); beside a busy Python thread (the one-process system's simulator) each
-#: re-take waited up to the default 5 ms: plans of 52 ms alone took 2.3 s, and 0.14 s at 0.2 ms
-#: (``bench/gil_contention.py``, ``bench/results/gil_contention.json``).
+#: re-take can wait the default 5 ms, which multiplies a plan's wall time (docs/benchmarks.md,
+#: ``bench/gil_contention.py``).
 PLAN_SWITCH_INTERVAL_S = 2e-4
 
 

@@ -5,7 +5,7 @@
     choreographer_sim --no-planner                     # planner_scp runs as its own process
     choreographer_sim --ros-args -p choreographer:planner:=trapezoidal --params-file my.yaml
 
-DDS stays on loopback (planner_scp.ros_env). Without ROS_DOMAIN_ID a free domain id is reserved
+DDS stays on loopback (planner_scp.ros.env). Without ROS_DOMAIN_ID a free domain id is reserved
 and printed; export the same ROS_DOMAIN_ID to connect another process (e.g. ``planner_scp`` when
 started with --no-planner). Every run records a bag under --bag-dir (default ``bags/``) named by
 its run id; the exit status of --move is 0 on SUCCESS / ALREADY_THERE, 1 otherwise.
@@ -19,7 +19,7 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from planner_scp.ros_env import configure_loopback
+from planner_scp.ros.env import configure_loopback
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,7 +58,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     states = _states(args.move) if args.move else None
     domain = configure_loopback()
 
-    from choreographer_sim.system import SimSystem
+    from choreographer_sim.ros.system import SimSystem
 
     chor = {"planner": args.planner} if args.planner else None
     sim = {"real_time_factor": args.real_time_factor} if args.real_time_factor else None
