@@ -23,4 +23,4 @@ test: $(STAMP)
 	$(PY) -m pytest -q test
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check --line-length 120 planner_scp choreographer_sim test bench
+	$(PY) -m pytest -q test/architecture/test_lint.py

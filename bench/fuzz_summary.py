@@ -31,7 +31,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "test"))
+for _tests in ("test", "test/ros", "test/files"):  # ros_helpers, test_fuzz_node, test_fuzz_problem_files
+    sys.path.insert(0, str(ROOT / _tests))
 
 import ros_helpers  # noqa: F401  (loopback DDS for this process before rclpy loads)
 
@@ -39,8 +40,9 @@ import ros_helpers  # noqa: F401  (loopback DDS for this process before rclpy lo
 def node_goals(n: int, seed: int) -> dict[str, Any]:
     """``n`` fuzzed goals through a real planner node: statuses by code, hangs, undocumented codes."""
     import numpy as np
+    from ros_helpers import GOAL, START
     from test_fuzz_node import DOCUMENTED, _cases
-    from test_planner_node import GOAL, START, Harness
+    from test_planner_node import Harness
 
     from planner_scp.ros.env import reserve_domain_id
     from planner_scp.ros.runtime import RosRuntime

@@ -1,7 +1,15 @@
-"""Shared fixtures: environments and a few hand-made problems (ROS-free)."""
+"""Shared fixtures: environments and a few hand-made problems (ROS-free); the ``ros`` marker's rule.
+
+Tests are grouped by the layer they exercise (core, files, guesses, scp, learning, ros, choreographer,
+system, cli, architecture). Tests that need the ROS 2 wheels carry the ``ros`` marker (setup.cfg):
+``pytest -m "not ros"`` runs the rest. Where rclpy is not installed, modules marked ``ros`` as a whole
+(``pytestmark = pytest.mark.ros``) are not even imported.
+"""
 
 from __future__ import annotations
 
+import functools
+import importlib.util
 import os
 import sys
 from pathlib import Path
@@ -19,6 +27,21 @@ from planner_scp.core.quaternion import from_axis_angle
 from planner_scp.files.environment import load_environment
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+ROS_MODULE_MARK = "pytestmark = pytest.mark.ros"
+
+
+@functools.cache
+def _have_rclpy() -> bool:
+    try:
+        return importlib.util.find_spec("rclpy") is not None
+    except ImportError:
+        return False
+
+
+def pytest_ignore_collect(collection_path: Path, config) -> bool | None:
+    """Without rclpy, skip collecting the modules that are ROS tests as a whole (they import it)."""
+    without_ros = collection_path.suffix == ".py" and not _have_rclpy()
+    return True if without_ros and ROS_MODULE_MARK in collection_path.read_text() else None
 
 
 @pytest.fixture(scope="session")

@@ -26,6 +26,11 @@ from planner_scp.ros.env import configure_loopback
 
 configure_loopback(0, export_domain=False)  # loopback profile for every participant of the test process
 
+#: (position, orientation) of the node tests' goals: a start, a near goal and a farther one (ISS)
+START = ((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
+GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
+FAR_GOAL = ((11.4, -6.0, 5.2), (0.0, 0.0, 0.258819, 0.9659258))
+
 
 @contextlib.contextmanager
 def hard_timeout(seconds: float, grace_s: float = 30.0) -> Iterator[None]:

@@ -19,7 +19,9 @@ from choreographer_sim.bag import BagWriter, main, repair
 from choreographer_sim.ros.recorder import message_definition
 from planner_scp.ros.env import loopback_environment, reserve_domain_id
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[2]
 STORE = get_typestore(Stores.ROS2_KILTED)
 POSE = "geometry_msgs/msg/PoseStamped"
 STATUS = "diagnostic_msgs/msg/DiagnosticStatus"

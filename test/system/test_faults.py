@@ -22,13 +22,16 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from ros_helpers import hard_timeout, wait_for
 
 from choreographer_sim.codes import MotionResponse
 from choreographer_sim.ros.system import SimSystem, to_parameters
 from planner_scp.ros.env import loopback_environment, reserve_domain_id
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[2]
 START = (10.9, -7.0, 4.9)
 GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
 FAR_GOAL = ((11.4, -6.0, 5.2), (0.0, 0.0, 0.258819, 0.9659258))

@@ -16,7 +16,7 @@ from planner_scp.scp.qp.equality_start import goal_polytope_vertex, goal_vertex
 from planner_scp.scp.qp.polytopes import BALL_DIRECTIONS
 from planner_scp.scp.qp.subproblem import ConvexSubproblem
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OSQP_CHECK_INTERVAL = 25  # OSQP's default check_termination: iteration counts come in steps of it
 
 

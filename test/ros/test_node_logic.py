@@ -216,6 +216,7 @@ def test_segment_from_a_gusto_trajectory(iss_translation):
         Segment.from_trajectory(result.trajectory, robot, min_rate_hz=0.0)
 
 
+@pytest.mark.ros
 def test_messages_round_trip():
     from planner_scp.ros import convert as rc
 
@@ -237,6 +238,7 @@ def test_messages_round_trip():
     assert len(zones.keep_out) == 0  # DELETEALL first: a new array replaces the old zones
 
 
+@pytest.mark.ros
 def test_fast_segment_serialization_matches_rclpy():
     from rclpy.serialization import deserialize_message, serialize_message
     from trajectory_msgs.msg import MultiDOFJointTrajectory

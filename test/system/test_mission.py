@@ -13,7 +13,7 @@ from choreographer_sim.analysis.report import analyze
 from choreographer_sim.mission_file import MissionError, load_mission, mission_from_dict
 from choreographer_sim.ros.mission import MissionRunner
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHORT = ROOT / "test" / "data" / "short_mission_fault.yaml"
 
 
@@ -47,6 +47,7 @@ def flown(tmp_path_factory):
     return summary, lines, root
 
 
+@pytest.mark.ros
 def test_short_session_flies_aborts_and_continues(flown):
     summary, lines, _ = flown
     assert Path(summary.bag, "metadata.yaml").is_file()
@@ -60,6 +61,7 @@ def test_short_session_flies_aborts_and_continues(flown):
     assert any("cold leg 1/2" in line and "QP it" in line for line in lines)  # progress with plan figures
 
 
+@pytest.mark.ros
 def test_analysis_of_the_session_bag(flown, tmp_path):
     summary, _, _ = flown
     report = analyze([summary.bag], tmp_path / "report")

@@ -220,6 +220,7 @@ def test_bad_zone_file(tmp_path):
         load_zones(bad)
 
 
+@pytest.mark.ros
 def test_trapezoidal_segments_survive_the_wire_for_many_moves():
     """Setpoint times stay distinct after nanosecond rounding and accelerations integrate into the
     next setpoint, for seeded random moves (a near-duplicate time once slipped through)."""

@@ -7,13 +7,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ros_helpers import hard_timeout, wait_for
-from test_planner_node import GOAL, START, Harness
+import pytest
+from ros_helpers import GOAL, START, hard_timeout, wait_for
+from test_planner_node import Harness
 
 from planner_scp.ros import convert as rc
 from planner_scp.ros.env import reserve_domain_id
 from planner_scp.ros.interface import PlanResponse
 from planner_scp.ros.runtime import RosRuntime
+
+pytestmark = pytest.mark.ros
 
 DOCUMENTED = {int(c) for c in PlanResponse}
 BAD = [float("nan"), float("inf"), -float("inf"), 1e30, -1e30, 0.0]

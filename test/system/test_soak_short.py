@@ -10,9 +10,12 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import pytest
 from ros_helpers import hard_timeout
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _soak_module():

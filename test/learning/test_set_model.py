@@ -28,7 +28,7 @@ from planner_scp.learning.runtime.set_model import (
 )
 from planner_scp.learning.runtime.targets import prior_coefficients
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = models_dir() / "obstacle_set"
 
 

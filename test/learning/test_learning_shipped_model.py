@@ -75,7 +75,7 @@ def test_shipped_model_is_closer_to_real_solutions_than_cold():
     from planner_scp.learning.offline.train import build_targets, cold_errors, trajectory_errors
     from planner_scp.learning.runtime.warm_start import load_cached
 
-    data = load(Path(__file__).parent / "data" / "learning_dataset_sample")
+    data = load(Path(__file__).resolve().parents[1] / "data" / "learning_dataset_sample")
     inputs, targets = build_targets(data)
     fit = trajectory_errors(data, targets)
     net = trajectory_errors(data, load_cached().predict(inputs))

@@ -10,8 +10,7 @@
 from __future__ import annotations
 
 import pytest
-from ros_helpers import hard_timeout
-from test_planner_node import FAR_GOAL, START, Harness
+from ros_helpers import FAR_GOAL, START, hard_timeout
 
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.problem import MAX_KNOTS, MAX_OBSTACLES, MIN_KNOTS, Box
@@ -32,6 +31,10 @@ def _boxes(n: int) -> list[dict]:
 
 def test_documented_values():
     assert (MIN_KNOTS, MAX_KNOTS, MAX_OBSTACLES) == (4, 2000, 64)
+
+
+@pytest.mark.ros
+def test_documented_queue_depth():
     from planner_scp.ros.qos import RELIABLE
 
     assert RELIABLE.depth == 100
@@ -61,7 +64,10 @@ def test_node_limits_enforced():
         build_problem(req, settings, zones)
 
 
+@pytest.mark.ros
 def test_node_answers_beyond_the_limits_with_the_reason():
+    from test_planner_node import Harness
+
     with hard_timeout(60), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
         h = Harness(rt, num_knots=20)
         res = h.set_parameters(num_knots=MAX_KNOTS + 1)

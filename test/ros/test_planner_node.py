@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from ros_helpers import hard_timeout, make_collector, wait_for
+from ros_helpers import FAR_GOAL, GOAL, START, hard_timeout, make_collector, wait_for
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -31,9 +31,8 @@ from planner_scp.ros.params import PARAMETERS
 from planner_scp.ros.qos import LATCHED_SUB, RELIABLE
 from planner_scp.ros.runtime import RosRuntime
 
-START = ((10.9, -7.0, 4.9), (0.0, 0.0, 0.0, 1.0))
-GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
-FAR_GOAL = ((11.4, -6.0, 5.2), (0.0, 0.0, 0.258819, 0.9659258))
+pytestmark = pytest.mark.ros
+
 KINDS = {n: s.kind for n, s in PARAMETERS.items()}
 
 

@@ -13,7 +13,7 @@ from ros_helpers import hard_timeout
 
 from planner_scp.ros import env as ros_env
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 NS = {"d": "http://www.eprosima.com"}
 
 
@@ -95,6 +95,7 @@ rt.close()
 """
 
 
+@pytest.mark.ros
 def test_a_participant_listens_on_loopback_only():
     with hard_timeout(60), ros_env.reserve_domain_id() as lease:
         env = ros_env.loopback_environment(lease.domain_id)

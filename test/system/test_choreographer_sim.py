@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path as PathMsg
@@ -35,6 +36,8 @@ from planner_scp.ros import convert as rc
 from planner_scp.ros.env import reserve_domain_id
 from planner_scp.ros.interface import REGISTER_TOPIC, plan_topic
 from planner_scp.ros.qos import LATCHED, RELIABLE
+
+pytestmark = pytest.mark.ros
 
 START = (10.9, -7.0, 4.9)
 GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
