@@ -11,7 +11,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): setup.py package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[ros,dataset,analysis,test,peer]"
+	$(PY) -m pip install -q -e ".[ros,learning,dataset,analysis,test,peer]"
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -35,12 +35,14 @@ setup(
         "numpy",
         "scipy",
         "osqp>=1.0",
-        "torch==2.13.0",
         "mcap",
         "rosbags",
         "pyyaml",
     ],
     extras_require={
+        # the learned initial guesses (nn, nn_set, auto's network candidate) and the training pipeline; without
+        # it the planner plans cold, geometric and auto (torch 2.13.0 CPU: an unpinned torch pulls a CUDA build)
+        "learning": ["torch==2.13.0"],
         "ros": [
             "ros-rclpy", "ros-rmw-fastrtps-cpp", "ros-std-msgs", "ros-std-srvs", "ros-geometry-msgs",
             "ros-nav-msgs", "ros-trajectory-msgs", "ros-visualization-msgs", "ros-diagnostic-msgs",

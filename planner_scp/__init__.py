@@ -1,8 +1,10 @@
 """planner_scp: learning-accelerated GuSTO trajectory planning for Astrobee.
 
-The core (problem, dynamics, qp, gusto, guesses, result, feasibility) imports without ROS;
-``planner_scp.node`` is the ROS 2 adapter over it. Top-level names load lazily so that
-``import planner_scp.problem`` stays cheap.
+Rooms, each importing only those before it (``test/architecture/test_import_graph.py`` checks it):
+core (the problem, dynamics and results; numpy/scipy only), guesses (initial guesses), scp (GustoConfig,
+the GuSTO loop, the OSQP subproblem), files (problem, environment and solution files), learning (the
+learned warm start, registered into guesses; torch), ros (the ROS 2 node; the only rclpy user), cli.
+The names below load lazily, so ``import planner_scp`` stays cheap.
 """
 
 from __future__ import annotations

@@ -123,7 +123,7 @@ class PlannerClient:
                                  lambda m: node._on_plan_status(name, m), RELIABLE)
         node.create_subscription(DiagnosticStatus, plan_topic(name, "feedback"),
                                  lambda m: node._on_plan_feedback(name, m), RELIABLE)
-        # raw: the segment is decoded straight from CDR (4x faster than rclpy's message objects)
+        # raw: the segment is decoded straight from CDR (faster than rclpy's message objects)
         node.create_subscription(MultiDOFJointTrajectory, plan_topic(name, "result"),
                                  lambda data: node._on_plan_result(name, data), RELIABLE, raw=True)
         self.set_params = node.create_client(SetParameters, f"planner_{name}/set_parameters")

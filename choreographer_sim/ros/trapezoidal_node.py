@@ -38,7 +38,7 @@ _PARAMS: dict[str, tuple[Any, str, Any]] = {
     "desired_alpha": (0.1745, "rad/s^2", lambda v: v > 0),
     "desired_rate": (1.0, "Hz, setpoints at least every half period", lambda v: 1.0 <= v <= 62.5),
     "faceforward": (False, "rotate to face the direction of travel first", lambda v: True),
-    "max_time": (10.0, "s, accepted for interface compatibility (planning takes < 1 ms)", lambda v: v >= 0),
+    "max_time": (10.0, "s, accepted for interface compatibility (a trapezoidal plan is closed-form)", lambda v: v >= 0),
     "epsilon": (1e-3, "smallest distance / angle that counts as motion", lambda v: 1e-6 <= v <= 0.1),
     "faceforward_shim": (0.2, "m, shortest leg flown face-forward", lambda v: 0.0 <= v <= 10.0),
 }

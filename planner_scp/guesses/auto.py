@@ -24,7 +24,7 @@ is as good as any other while any other pick is often worse (docs/benchmarks.md)
 nearly when the boxes leave the straight line clear (by the safe distance) and the attitude turns
 by less than ``NEAR_CONVEX_ROTATION``: the keep-out rows are inactive at the cold guess and the
 attitude's linearisation error is small; the threshold was chosen on the validation seed
-(``bench/results/auto_selector_data.json``). ``auto`` takes the cold guess in both cases.
+(docs/benchmarks.md). ``auto`` takes the cold guess in both cases.
 """
 
 from __future__ import annotations

@@ -118,7 +118,7 @@ def make_path(poses: Iterable[tuple[Sequence[float], Sequence[float]]], stamp: T
 
 
 def _set_pose(pose: Pose, p: Sequence[float], q: Sequence[float]) -> None:
-    # attribute assignment on the default sub-messages is ~2x faster than keyword construction
+    # attribute assignment on the default sub-messages is faster than keyword construction
     pos, ori = pose.position, pose.orientation
     pos.x, pos.y, pos.z = float(p[0]), float(p[1]), float(p[2])
     ori.x, ori.y, ori.z, ori.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
@@ -191,8 +191,8 @@ _POINT_SHIFTED = struct.Struct("<I7dI4x6dI4x6diI")  # a point that starts at 4 m
 def segment_to_cdr(segment: Segment, stamp: Time, frame_id: str = "world") -> bytes:
     """The CDR bytes of :func:`segment_to_msg`'s message, built directly (for ``publish(bytes)``).
 
-    Python message construction plus rclpy's conversion cost several ms per hundred points; this
-    packs the same little-endian CDR (XCDR1, encapsulation CDR_LE) in about 0.15 ms. The tests check
+    Python message construction plus rclpy's conversion are slow for segments of hundreds of points;
+    this packs the same little-endian CDR (XCDR1, encapsulation CDR_LE) with ``struct``. The tests check
     it against ``rclpy.serialization``: same length, and it deserializes to :func:`segment_to_msg`'s
     message (only padding bytes differ: Fast CDR leaves them uninitialised, here they are zero).
     """

@@ -11,7 +11,7 @@ Reproduce the shipped model and the committed figures::
     planner-scp evaluate -o bench/learning/n800-duals --num-knots 800 --per-category 5 --shard-size 1 \
         --category TransOnly --category Trans+RotOnly --category Obs_Seen --category Obs_OOD --no-auto --no-set-model
 
-The obstacle-set model (``nn_set``; bench/eval_set_model.py compares it with the MLP)::
+The obstacle-set model (``nn_set``; docs/benchmarks.md compares it with the MLP)::
 
     planner-scp dataset datasets/multi-n40 --plan iss:Obs_Multi=1200 --plan granite:Obs_Multi=300
     planner-scp dataset datasets/multi-n40-s2 --plan iss:Obs_Multi=1500 --seed 2
