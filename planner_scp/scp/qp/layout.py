@@ -21,6 +21,7 @@ from types import MappingProxyType
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 from planner_scp.core.dynamics import NU, NX, Q, R, V, W
 from planner_scp.scp.qp.polytopes import BALL_DIRECTIONS, NORM_DIRECTIONS
@@ -54,12 +55,12 @@ NORM_ROWS = NORM_DIRECTIONS.shape[0] + 1
 LAYOUT_CACHE_SIZE = 16
 
 
-def state_index(k, i) -> np.ndarray:
+def state_index(k: ArrayLike, i: ArrayLike) -> np.ndarray:
     """Index in ``z`` of state component ``i`` at knot ``k`` (broadcast over both)."""
     return NX * np.asarray(k)[..., None] + np.asarray(i)
 
 
-def control_index(off_u: int, k, j) -> np.ndarray:
+def control_index(off_u: int, k: ArrayLike, j: ArrayLike) -> np.ndarray:
     """Index in ``z`` of control component ``j`` of interval ``k``, controls starting at ``off_u``."""
     return off_u + NU * np.asarray(k)[..., None] + np.asarray(j)
 
@@ -117,7 +118,7 @@ def layout_for(num_knots: int, n_obs: int) -> QPLayout:
     nz = off_ob + N * n_obs
     xi = state_index
 
-    def ui(k, j):
+    def ui(k: ArrayLike, j: ArrayLike) -> np.ndarray:
         return control_index(off_u, k, j)
 
     rows, cols = [], []
