@@ -47,11 +47,11 @@ def _crossing_faces(box: Box, a: np.ndarray, b: np.ndarray) -> set[int]:
 
 def linearize_keepouts(problem: PlanProblem, r_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance values and gradients at ``r_ref`` (K,3) for every keep-out box: (K,n), (K,n,3)."""
-    K, n = r_ref.shape[0], len(problem.obstacles)
+    K, n = r_ref.shape[0], len(problem.keep_outs)
     sd = np.zeros((K, n))
     grad = np.zeros((K, n, 3))
     planar = problem.environment.planar
-    for j, box in enumerate(problem.obstacles):
+    for j, box in enumerate(problem.keep_outs):
         sd[:, j], grad[:, j] = box.signed_distance(r_ref)
         inside = np.flatnonzero(sd[:, j] < 0)
         if inside.size == 0:

@@ -99,7 +99,7 @@ def check(problem: PlanProblem, traj: Trajectory, tol: Tolerances | None = None,
     viol["keep_in"] = max(0.0, float(np.max(over)))
     viol["keep_out"] = 0.0
     viol["clearance"] = 0.0
-    for box in pb.obstacles:
+    for box in pb.keep_outs:
         sd_path, _ = box.signed_distance(r)
         viol["keep_out"] = max(viol["keep_out"], float(np.max(pb.robot_radius - sd_path)))
         sd_knots, _ = box.signed_distance(x[:, R])

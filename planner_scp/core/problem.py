@@ -198,6 +198,14 @@ class PlanProblem:
     robot_radius: float = 0.26
     name: str = ""
     solver_overrides: Mapping[str, Any] = field(default_factory=dict)
+    #: static keep-out zones (Astrobee's zone file, the keep-in union's notches): avoided like ``obstacles``,
+    #: but not the "obstacle" a learned guess is told about (that is ``obstacles``, the virtual ones)
+    zone_keepouts: tuple[Box, ...] = ()
+
+    @property
+    def keep_outs(self) -> tuple[Box, ...]:
+        """Every box the plan keeps ``safe_distance`` from: ``obstacles``, then ``zone_keepouts``."""
+        return self.obstacles + self.zone_keepouts
 
     @property
     def robot(self) -> RobotModel:
@@ -223,15 +231,16 @@ class PlanProblem:
                goal_position_tolerance: float = 0.01, goal_attitude_tolerance: float = 0.01,
                clearance: float = 0.05, robot_radius: float | None = None, name: str = "",
                solver_overrides: Mapping[str, Any] | None = None,
-               horizon_margin: float = 1.5) -> PlanProblem:
+               horizon_margin: float = 1.5, zone_keepouts: Sequence[Box] = ()) -> PlanProblem:
         """Validated constructor; fills the horizon and knot count by the documented rules."""
         limits = limits or environment.default_limits
         radius = environment.robot.radius if robot_radius is None else check_positive(robot_radius, "robot_radius", True)
         clearance = check_positive(clearance, "clearance", allow_zero=True)
         goal_position_tolerance = check_positive(goal_position_tolerance, "goal_tolerance.position")
         goal_attitude_tolerance = check_positive(goal_attitude_tolerance, "goal_tolerance.attitude")
-        if len(obstacles) > MAX_OBSTACLES:
-            raise ProblemError("obstacles", f"at most {MAX_OBSTACLES} keep-out boxes are supported, got {len(obstacles)}")
+        if len(obstacles) + len(zone_keepouts) > MAX_OBSTACLES:
+            raise ProblemError("obstacles", f"at most {MAX_OBSTACLES} keep-out boxes are supported, "
+                               f"got {len(obstacles) + len(zone_keepouts)}")
         if np.any(goal.velocity != 0) or np.any(goal.angular_velocity != 0):
             raise ProblemError("goal.velocity", "the goal is a rest state: velocity and angular_velocity must be zero")
         _check_state(environment, start, "start", radius)
@@ -258,7 +267,8 @@ class PlanProblem:
                            limits=limits, horizon_s=float(horizon_s), num_knots=int(num_knots),
                            goal_position_tolerance=goal_position_tolerance,
                            goal_attitude_tolerance=goal_attitude_tolerance, clearance=clearance,
-                           robot_radius=radius, name=name, solver_overrides=dict(solver_overrides or {}))
+                           robot_radius=radius, name=name, solver_overrides=dict(solver_overrides or {}),
+                           zone_keepouts=tuple(zone_keepouts))
 
     def with_knots(self, num_knots: int) -> PlanProblem:
         return replace(self, num_knots=int(num_knots))

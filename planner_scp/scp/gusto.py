@@ -321,9 +321,9 @@ def _finish(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, res: PlanRes
 
 def _keepout_violation(problem: PlanProblem, r: np.ndarray) -> tuple[float, np.ndarray]:
     """(g_bar = max violation, violations (K, n_obs)) of the true keep-out constraints."""
-    if not problem.obstacles:
+    if not problem.keep_outs:
         return 0.0, np.zeros((r.shape[0], 0))
-    v = np.stack([problem.safe_distance - box.signed_distance(r)[0] for box in problem.obstacles], axis=1)
+    v = np.stack([problem.safe_distance - box.signed_distance(r)[0] for box in problem.keep_outs], axis=1)
     v = np.maximum(v, 0.0)
     return float(v.max()), v
 
@@ -363,7 +363,7 @@ def _accuracy_ratio(problem: PlanProblem, lin: Linearization, x: np.ndarray, u: 
     defect = float(np.sum(np.linalg.norm((psi_true - lin.psi - first_order) / xs, axis=1)))
     increment = float(np.sum(np.linalg.norm(first_order / xs, axis=1)))
     pen_true = pen_lin = 0.0
-    if problem.obstacles:
+    if problem.keep_outs:
         sd_lin = lin.sd + np.einsum("koi,ki->ko", lin.sd_grad, x[1:, R] - lin.x_ref[1:, R])
         pen_lin = float(np.sum(np.maximum(problem.safe_distance - sd_lin, 0.0))) / KEEPOUT_SCALE
         pen_true = float(np.sum(viol_true)) / KEEPOUT_SCALE

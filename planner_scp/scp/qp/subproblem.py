@@ -29,7 +29,7 @@ class ConvexSubproblem:
                  osqp_settings: dict, scale_variables: bool = True):
         self.problem = problem
         self.scaling = Scaling.for_problem(problem, scale_variables)
-        self.layout = layout_for(problem.num_knots, len(problem.obstacles))
+        self.layout = layout_for(problem.num_knots, len(problem.keep_outs))
         self.values = constant_values(problem, self.layout, self.scaling)
         write_linearization(self.values, problem, self.layout, self.scaling, lin, trust_region, penalty)
         v = self.values
