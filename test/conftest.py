@@ -25,6 +25,13 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from planner_scp.core.problem import Box, PlanProblem, State
 from planner_scp.core.quaternion import from_axis_angle
 from planner_scp.files.environment import load_environment
+from planner_scp.ros.env import configure_loopback, reserve_domain_id
+
+#: Every ROS participant the tests start, in this process or a child, is on a private domain with the
+#: loopback-only profile, chosen here explicitly (never domain 0, never a network interface); tests that
+#: need a domain of their own reserve one (ros_helpers, reserve_domain_id).
+SESSION_DOMAIN = reserve_domain_id()
+configure_loopback(SESSION_DOMAIN.domain_id)
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 ROS_MODULE_MARK = "pytestmark = pytest.mark.ros"

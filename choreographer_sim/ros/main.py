@@ -5,9 +5,9 @@
     choreographer_sim --no-planner                     # planner_scp runs as its own process
     choreographer_sim --ros-args -p choreographer:planner:=trapezoidal --params-file my.yaml
 
-DDS stays on loopback (planner_scp.ros.env). Without ROS_DOMAIN_ID a free domain id is reserved
-and printed; export the same ROS_DOMAIN_ID to connect another process (e.g. ``planner_scp`` when
-started with --no-planner). Every run records a bag under --bag-dir (default ``bags/``) named by
+The nodes honour the user's ROS environment (ROS_DOMAIN_ID, 0 when unset; RMW; discovery settings;
+loopback-only DDS where none is set: planner_scp.ros.env); start another process (e.g. ``planner_scp``
+with --no-planner) in the same environment to connect it. Every run records a bag under --bag-dir (default ``bags/``) named by
 its run id; the exit status of --move is 0 on SUCCESS / ALREADY_THERE, 1 otherwise.
 """
 
@@ -19,7 +19,7 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from planner_scp.ros.env import configure_loopback
+from planner_scp.ros.env import configure_node_environment
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,7 +56,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv, ros_args = argv[:i], argv[i + 1:]
     args = build_parser().parse_args(argv)
     states = _states(args.move) if args.move else None
-    domain = configure_loopback()
+    ros_env = configure_node_environment()
+    domain = ros_env.domain_id
 
     from choreographer_sim.ros.system import SimSystem
 
@@ -66,8 +67,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                        bag_root=args.bag_dir, run_id=args.run_id, choreographer_params=chor, simulator_params=sim,
                        ros_args=[a for a in ros_args if a != "--"])
     log = system.choreographer.get_logger()
-    log.info(f"DDS on loopback only, ROS_DOMAIN_ID={domain}" + ("" if not args.no_planner else
-             f"; start the planner with: ROS_DOMAIN_ID={domain} planner_scp"))
+    log.info(ros_env.describe() + ("" if not args.no_planner else
+             f"; start the planner in the same environment: ROS_DOMAIN_ID={domain} planner_scp"))
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

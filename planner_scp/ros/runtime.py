@@ -1,4 +1,4 @@
-"""Run ROS 2 nodes in a background thread of this process, on a private, loopback-only context.
+"""Run ROS 2 nodes in a background thread of this process, on their own context.
 
 Used by choreographer_sim's one-process system, the tests and the benchmark::
 
@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from typing import TypeVar
 
-from planner_scp.ros.env import configure_loopback
+from planner_scp.ros.env import configure_node_environment
 
 N = TypeVar("N")
 
@@ -27,7 +27,10 @@ class RosRuntime:
     """A context plus a multi-threaded executor spinning in a daemon thread."""
 
     def __init__(self, domain_id: int | None = None, args: Sequence[str] | None = None, threads: int = 4) -> None:
-        self.domain_id = configure_loopback(domain_id, export_domain=domain_id is None)
+        # a node's environment: the user's ROS settings, loopback-only where none (planner_scp.ros.env);
+        # domain_id (the tests' private ones) wins over ROS_DOMAIN_ID
+        resolved = configure_node_environment()
+        self.domain_id = resolved.domain_id if domain_id is None else int(domain_id)
         import rclpy
         from rclpy.executors import MultiThreadedExecutor
 

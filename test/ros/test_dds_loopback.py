@@ -1,4 +1,7 @@
-"""DDS stays on this machine: the profile, the environment helper, domain leases, and a live participant."""
+"""The DDS environment: a node honours the user's ROS settings (domain 0 when unset, RMW, discovery) and is
+loopback-only where the user set none; tests stay on this machine: the profile, the helpers, domain leases,
+a live participant. Nothing here joins domain 0: the default is tested through the resolving function and
+through each executable's main with rclpy.init intercepted."""
 
 from __future__ import annotations
 
@@ -108,3 +111,69 @@ def test_a_participant_listens_on_loopback_only():
         ports = [line.split() for line in out.stdout.splitlines() if line.startswith("DDSPORT")]
         assert ports, out.stdout  # the discovery and user unicast ports of this domain
         assert {ip for _, ip, _ in ports} == {"0100007F"}, ports  # 127.0.0.1, never 0.0.0.0 or an interface
+
+
+def test_a_node_honours_the_users_ros_environment():
+    # nothing set: domain 0 (every ROS 2 node's default) and the shipped loopback-only profile
+    default = ros_env.resolve_environment({})
+    assert default.domain_id == 0 and default.loopback and default.rmw == ""
+    assert default.additions == {"FASTDDS_DEFAULT_PROFILES_FILE": str(ros_env.profile_path()),
+                                 "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    # a domain alone keeps the loopback default; the RMW is the user's
+    mine = ros_env.resolve_environment({"ROS_DOMAIN_ID": "42", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+    assert (mine.domain_id, mine.loopback, mine.rmw) == (42, True, "rmw_cyclonedds_cpp")
+    assert "ROS_DOMAIN_ID=42" in mine.describe() and "loopback" in mine.describe()
+    # any one discovery setting hands discovery to the user: nothing is added, nothing is overridden
+    for key, value in (("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET"), ("ROS_STATIC_PEERS", "192.168.1.7"),
+                       ("ROS_LOCALHOST_ONLY", "1"), ("FASTDDS_DEFAULT_PROFILES_FILE", "/etc/my_profile.xml")):
+        env = {"ROS_DOMAIN_ID": "3", key: value}
+        resolved = ros_env.configure_node_environment(env)
+        assert resolved.user_discovery == (key,) and not resolved.loopback and resolved.additions == {}
+        assert env == {"ROS_DOMAIN_ID": "3", key: value}, key  # the user's environment, untouched
+        assert key in resolved.describe()
+    env: dict[str, str] = {}
+    assert ros_env.configure_node_environment(env).domain_id == 0
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(ros_env.profile_path())
+    assert "ROS_DOMAIN_ID" not in env  # the domain stays the user's (unset = 0)
+    with pytest.raises(ValueError, match="ROS_DOMAIN_ID must be an integer"):
+        ros_env.resolve_environment({"ROS_DOMAIN_ID": "one"})
+    with pytest.raises(ValueError, match=r"\[0, 232\]"):
+        ros_env.resolve_environment({"ROS_DOMAIN_ID": "300"})
+
+
+class _Intercepted(Exception):
+    pass
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("entry", ["planner_scp.ros.node:main", "choreographer_sim.ros.nodes:choreographer_main",
+                                   "choreographer_sim.ros.nodes:simulator_main",
+                                   "choreographer_sim.ros.nodes:trapezoidal_main",
+                                   "choreographer_sim.ros.nodes:recorder_main"])
+def test_every_executable_joins_the_users_domain_zero_when_unset(entry, monkeypatch):
+    """Each node executable hands rclpy the domain of the user's environment (ROS_DOMAIN_ID, 0 when unset) and
+    adds the loopback profile only where no discovery variable is set; rclpy.init is intercepted, so no
+    participant is created (the tests never join domain 0)."""
+    import importlib
+
+    import rclpy
+
+    module, func = entry.split(":")
+    main = getattr(importlib.import_module(module), func)
+    seen: list[tuple[int | None, str | None]] = []
+
+    def fake_init(*args, domain_id=None, **kw):
+        seen.append((domain_id, os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")))
+        raise _Intercepted
+
+    monkeypatch.setattr(rclpy, "init", fake_init)
+    for key in (*ros_env.DISCOVERY_VARIABLES, *ros_env.OTHER_DISCOVERY_VARIABLES, "ROS_DOMAIN_ID"):
+        monkeypatch.delenv(key, raising=False)
+    with pytest.raises(_Intercepted):
+        main([entry]) if module.endswith(".node") else main([])
+    monkeypatch.setenv("ROS_DOMAIN_ID", "77")
+    monkeypatch.setenv("ROS_STATIC_PEERS", "10.1.2.3")
+    monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE")
+    with pytest.raises(_Intercepted):
+        main([entry]) if module.endswith(".node") else main([])
+    assert seen == [(0, str(ros_env.profile_path())), (77, None)]
