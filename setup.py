@@ -8,11 +8,11 @@ PACKAGE = "planner_scp"
 HERE = Path(__file__).parent
 
 
-def config_files():
-    """config/** -> share/planner_scp/config/** (found at run time by planner_scp.resources)."""
+def share_files(folder):
+    """folder/** -> share/planner_scp/folder/** (config: found at run time by planner_scp.files.resources)."""
     out = {}
-    for path in sorted((HERE / "config").rglob("*")):
-        if path.is_file():
+    for path in sorted((HERE / folder).rglob("*")):
+        if path.is_file() and "__pycache__" not in path.parts:
             dest = str(Path("share", PACKAGE, path.parent.relative_to(HERE)))
             out.setdefault(dest, []).append(str(path.relative_to(HERE)))
     return list(out.items())
@@ -29,7 +29,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
-        *config_files(),
+        ("share/" + PACKAGE, ["LICENSE"]),
+        *share_files("config"),
+        *share_files("launch"),
     ],
     install_requires=[
         "numpy",
@@ -56,9 +58,15 @@ setup(
     entry_points={
         "console_scripts": [
             "planner-scp = planner_scp.cli:main",
-            "planner_scp = planner_scp.node:main",
-            "choreographer_sim = choreographer_sim.ros.main:main",
+            # one executable per node (ros2 run planner_scp <name>; installed under lib/planner_scp)
+            "planner_scp = planner_scp.ros.node:main",
+            "choreographer = choreographer_sim.ros.nodes:choreographer_main",
+            "simulator = choreographer_sim.ros.nodes:simulator_main",
+            "planner_trapezoidal = choreographer_sim.ros.nodes:trapezoidal_main",
+            "recorder = choreographer_sim.ros.nodes:recorder_main",
             "mission = choreographer_sim.ros.mission:main",
+            # the whole stand-in stack in one process
+            "choreographer_sim = choreographer_sim.ros.main:main",
         ],
         # the learned initial guesses register themselves into planner_scp.guesses (the core never imports them)
         "planner_scp.guesses": ["learning = planner_scp.learning.guesses:register"],

@@ -7,10 +7,12 @@ choreographer:
     planner: scp                  # registered planner: scp | trapezoidal
     environment: iss
     flight_mode: nominal
-    zones_file: ""                # empty: the environment's keep-in box only (e.g. config/zones/iss.yaml)
+    zones_file: ""                # empty: the environment's zone file (config/zones/iss.yaml: Astrobee's keep-in union + JEM keep-outs)
     enable_validation: true
     enable_faceforward: true      # false halves the acceleration limits sent to the planner
-    enable_replanning: false
+    enable_replanning: false      # on a tracking violation or a hazard: halt and replan
+    enable_collision_checking: true   # react to mob/mapper/hazard (geometry_msgs/PointStamped) while flying
+    hazard_size: 0.1              # side of the keep-out cube a hazard becomes, m
     max_replanning_attempts: 10
     replanning_wait: 1.0
     desired_vel: -1.0             # < 0: the flight mode's hard limit
@@ -24,7 +26,7 @@ choreographer:
     timeout_plan_connected: 10.0
     timeout_plan_deadline: 10.0
     timeout_plan_response: 10.0
-    robot_radius: 0.26
+    robot_radius: 0.30            # validation inflation: Astrobee's mapper robot_radius 0.28 + collision_distance 0.02
     validation_rate: 10.0
     pose_timeout: 1.0
     # dynamic planner parameters pushed before each plan; -1 / "" leaves the planner's own value
@@ -54,6 +56,7 @@ simulator:
     lost_drift_rate: 0.01
     seed: 0
     publish_clock: true
+    clock_rate_hz: 62.5           # /clock rate, Hz of sim time
 
 planner_trapezoidal:
   ros__parameters:

@@ -13,7 +13,7 @@ Published (all stamped with *sim time*, see below):
 ``gnc/ctl/command``    geometry_msgs/WrenchStamped     commanded force and torque, body frame
 ``gnc/ctl/segment``    trajectory_msgs/                the segment being flown (transient local),
                        MultiDOFJointTrajectory         stamp = its start in sim time
-``/clock``             rosgraph_msgs/Clock             sim time
+``/clock``             rosgraph_msgs/Clock             sim time, at ``clock_rate_hz`` of sim time
 =====================  ==============================  =============================================
 
 Time. The plant steps at ``rate_hz`` (62.5 Hz) of sim time; a 100 Hz wall timer advances sim time
@@ -64,7 +64,7 @@ from planner_scp.core.quaternion import conjugate, rotate
 from planner_scp.core.segment import Segment, Setpoint
 from planner_scp.files.environment import load_environment
 from planner_scp.ros import convert as rc
-from planner_scp.ros.qos import LATCHED, RELIABLE
+from planner_scp.ros.qos import LATCHED
 
 TICK_PERIOD_S = 0.01
 TELEMETRY = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
@@ -81,7 +81,9 @@ class ControlFeedback:
     sim_time: float
     progress: float  # fraction of the segment duration elapsed
     errors: TrackingErrors
-    reference: Setpoint
+    reference: Setpoint | None
+    stamp_ns: int = 0  # sim time as a stamp (ns), the time base of every message the simulator stamps
+    start_ns: int = 0  # the segment's start, same base
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,7 @@ class ControlDone:
     errors: TrackingErrors | None
     position: np.ndarray  # estimated position at the end
     orientation: np.ndarray
+    stamp_ns: int = 0  # sim time as a stamp (ns)
 
 
 _PARAMS: dict[str, tuple[Any, str]] = {
@@ -109,6 +112,7 @@ _PARAMS: dict[str, tuple[Any, str]] = {
     "lost_drift_rate": (0.01, "estimate drift while lost, m/s"),
     "seed": (0, "random seed"),
     "publish_clock": (True, "publish sim time on /clock"),
+    "clock_rate_hz": (62.5, "/clock publication rate, Hz of sim time (each message the sim time of one step)"),
 }
 
 
@@ -147,6 +151,8 @@ class SimulatorNode(Node):
         self._telemetry_period = 1.0 / float(g["telemetry_rate_hz"])
         self._next_telemetry = 0.0
         self._publish_clock = bool(g["publish_clock"])
+        self._clock_period = 1.0 / float(g["clock_rate_hz"])
+        self._next_clock = 0.0
         self._lock = threading.RLock()
         self._epoch_ns = time.time_ns()
         self._wall0 = time.monotonic()
@@ -154,6 +160,7 @@ class SimulatorNode(Node):
         self._on_feedback: Callable[[ControlFeedback], None] | None = None
         self._on_done: Callable[[ControlDone], None] | None = None
         self._token = 0
+        self._segment_start_ns = 0
         self.last_output: StepOutput | None = None
 
         # deep histories: faster than real time, one tick publishes bursts that a busy subscriber
@@ -165,7 +172,7 @@ class SimulatorNode(Node):
         self._pub_ekf = self.create_publisher(Odometry, "gnc/ekf", TELEMETRY)
         self._pub_cmd = self.create_publisher(WrenchStamped, "gnc/ctl/command", TELEMETRY)
         self._pub_segment = self.create_publisher(MultiDOFJointTrajectory, "gnc/ctl/segment", LATCHED)
-        self._pub_clock = self.create_publisher(Clock, "/clock", RELIABLE) if self._publish_clock else None
+        self._pub_clock = self.create_publisher(Clock, "/clock", TELEMETRY) if self._publish_clock else None
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
@@ -211,6 +218,7 @@ class SimulatorNode(Node):
         """Fly ``segment`` from now; returns its start stamp (ns, sim time)."""
         with self._lock:
             start = self.sim.execute(segment)
+            self._segment_start_ns = self.sim_stamp_ns(start)
             self._token += 1
             self._on_feedback, self._on_done = on_feedback, on_done
             stamp = rc.ns_to_stamp(self.sim_stamp_ns(start))
@@ -257,6 +265,7 @@ class SimulatorNode(Node):
     def _tick(self) -> None:
         events: list[tuple[Callable, Any]] = []
         telemetry: list[StepOutput] = []
+        clocks: list[float] = []
         with self._lock:
             target = self._sim0 + (time.monotonic() - self._wall0) * self.real_time_factor
             steps = int((target - self.sim.t) / self.sim.dt)
@@ -270,21 +279,26 @@ class SimulatorNode(Node):
                 if out.errors is not None and out.reference is not None and self._on_feedback is not None \
                         and (out.segment_done or self.sim.mode is Mode.NOMINAL):
                     events.append((self._on_feedback, ControlFeedback(out.t, out.segment_progress, out.errors,
-                                                                      out.reference)))
+                                                                      out.reference, self.sim_stamp_ns(out.t),
+                                                                      self._segment_start_ns)))
                 if out.segment_done and self._on_done is not None:
                     events.append((self._on_done, ControlDone(out.t, out.errors, out.estimate.position.copy(),
-                                                              out.estimate.orientation.copy())))
+                                                              out.estimate.orientation.copy(),
+                                                              self.sim_stamp_ns(out.t))))
                     self._on_feedback = self._on_done = None
+                if out.t + 1e-9 >= self._next_clock:
+                    clocks.append(out.t)
+                    self._next_clock = max(self._next_clock + self._clock_period, out.t + 0.5 * self._clock_period)
                 if out.t + 1e-9 >= self._next_telemetry:
                     telemetry.append(out)
                     # keep the phase: the average rate is telemetry_rate_hz even when it does not divide rate_hz
                     self._next_telemetry = max(self._next_telemetry + self._telemetry_period,
                                                out.t + 0.5 * self._telemetry_period)
-            sim_now = self.sim.t
         for out in telemetry:
             self._publish(out)
-        if steps > 0 and self._pub_clock is not None:
-            self._pub_clock.publish(Clock(clock=rc.ns_to_stamp(self.sim_stamp_ns(sim_now))))
+        if self._pub_clock is not None:  # at clock_rate_hz of sim time, however many steps this tick made
+            for t in clocks:
+                self._pub_clock.publish(Clock(clock=rc.ns_to_stamp(self.sim_stamp_ns(t))))
         for callback, arg in events:
             callback(arg)
 

@@ -1,0 +1,157 @@
+"""One executable per node: ``choreographer``, ``simulator``, ``planner_trapezoidal``, ``recorder``.
+
+What ``ros2 run planner_scp <name>`` starts (installed under ``lib/planner_scp``); each loads
+``config/choreographer_sim.yaml`` (its node's section) before any ``--params-file`` the user passes
+and runs until SIGINT/SIGTERM. Together with ``planner_scp`` they make the stand-in stack as
+separate processes (``launch/stack.launch.py``); the choreographer then flies through the
+simulator's ``gnc/control/*`` topics (:mod:`choreographer_sim.ros.control`) instead of a call.
+
+    choreographer [--ros-args ...]
+    simulator [--ros-args -p real_time_factor:=10 ...]
+    planner_trapezoidal [--ros-args ...]
+    recorder [--bag-dir bags] [--run-id NAME] [--ros-args ...]   # every topic into bags/<run id>/
+
+Each honours the user's ROS environment (ROS_DOMAIN_ID, 0 when unset; RMW; discovery settings;
+loopback-only where none is set: :mod:`planner_scp.ros.env`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rclpy.exceptions import ParameterException
+
+from planner_scp.ros.env import configure_node_environment
+
+PARAMS_FILE = "choreographer_sim.yaml"
+
+
+def _split(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(our options, ROS arguments after --ros-args)."""
+    argv = list(argv)
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        return argv[:i], argv[i:]
+    return argv, []
+
+
+def ros_arguments(prog: str, ros_args: Sequence[str], params_file: str = PARAMS_FILE) -> list[str]:
+    """rclpy's argv: the shipped parameter file first, then the user's ``--ros-args ...`` (which win)."""
+    from planner_scp.files.resources import config_dir
+
+    args = [prog]
+    try:
+        path = config_dir() / params_file
+        if path.is_file():
+            args += ["--ros-args", "--params-file", str(path), "--"]
+    except FileNotFoundError:
+        pass
+    return args + list(ros_args)
+
+
+def spin_node(prog: str, make: Callable[[Any], Any], ros_args: Sequence[str], params_file: str = PARAMS_FILE) -> int:
+    """Init rclpy in the user's ROS environment, build the node with ``make(context)``, spin until SIGINT/SIGTERM.
+
+    The signals only set a flag that the spin loop polls every 0.1 s, so a node without timers (the
+    trapezoidal planner) stops as promptly as the others and every node is destroyed in order (the
+    recorder's bag gets its final summary).
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    ros_env = configure_node_environment()
+    context = rclpy.Context()
+    rclpy.init(args=ros_arguments(prog, ros_args, params_file), context=context, domain_id=ros_env.domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = make(context)
+    except (ValueError, OSError, ParameterException) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        rclpy.try_shutdown(context=context)
+        return 2
+    node.get_logger().info(ros_env.describe())
+    executor = MultiThreadedExecutor(num_threads=4, context=context)
+    executor.add_node(node)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=5.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return 0
+
+
+def choreographer_main(argv: Sequence[str] | None = None) -> int:
+    """``choreographer``: Astrobee's choreographer, flying through ``gnc/control/*``."""
+    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
+    argparse.ArgumentParser(prog="choreographer", description=choreographer_main.__doc__).parse_args(ours)
+
+    def make(context: Any) -> Any:
+        from choreographer_sim.ros.choreographer import ChoreographerNode
+        from choreographer_sim.ros.control import RemoteControl
+
+        node = ChoreographerNode(None, context=context)
+        node.control = RemoteControl(node)
+        return node
+
+    return spin_node("choreographer", make, ros_args)
+
+
+def simulator_main(argv: Sequence[str] | None = None) -> int:
+    """``simulator``: the 6-DOF simulator, serving ``gnc/control/*`` and publishing loc/*, gnc/*, /clock."""
+    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
+    argparse.ArgumentParser(prog="simulator", description=simulator_main.__doc__).parse_args(ours)
+
+    def make(context: Any) -> Any:
+        from choreographer_sim.ros.control import ControlServer
+        from choreographer_sim.ros.sim_node import SimulatorNode
+
+        node = SimulatorNode(context=context)
+        node.control_server = ControlServer(node)
+        return node
+
+    return spin_node("simulator", make, ros_args)
+
+
+def trapezoidal_main(argv: Sequence[str] | None = None) -> int:
+    """``planner_trapezoidal``: Astrobee's trapezoidal planner, registered as ``trapezoidal``."""
+    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
+    argparse.ArgumentParser(prog="planner_trapezoidal", description=trapezoidal_main.__doc__).parse_args(ours)
+
+    def make(context: Any) -> Any:
+        from choreographer_sim.ros.trapezoidal_node import TrapezoidalPlannerNode
+
+        return TrapezoidalPlannerNode(context=context)
+
+    return spin_node("planner_trapezoidal", make, ros_args)
+
+
+def recorder_main(argv: Sequence[str] | None = None) -> int:
+    """``recorder``: every topic of the graph into one rosbag2/MCAP bag, ``<bag-dir>/<run-id>/``."""
+    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
+    p = argparse.ArgumentParser(prog="recorder", description=recorder_main.__doc__)
+    p.add_argument("--bag-dir", default="bags", help="where the bag directory goes (default: bags/)")
+    p.add_argument("--run-id", default="", help="bag name (default: run_<UTC time>_<random>)")
+    args = p.parse_args(ours)
+
+    def make(context: Any) -> Any:
+        from choreographer_sim.ros.recorder import RecorderNode
+
+        node = RecorderNode(args.bag_dir, args.run_id, context=context)
+        print(f"recorder: bag {node.bag_path}", flush=True)
+        return node
+
+    return spin_node("recorder", make, ros_args)

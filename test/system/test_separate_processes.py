@@ -1,0 +1,119 @@
+"""The stand-in stack the ROS way: one process per node (the installed executables), on a private domain.
+
+recorder, planner_scp, planner_trapezoidal, simulator and choreographer are started as separate
+processes with ROS_DOMAIN_ID = a reserved id and the loopback profile; the test process sends one
+MOVE and waits for its result; then the nodes are stopped (SIGINT), the recorder last, and the bag
+must hold the whole flight: the plan, the control goal to the simulator over gnc/control, the flown
+poses, and /clock at the rate the simulator publishes it (clock_rate_hz of sim time).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ros_helpers import hard_timeout, make_collector, wait_for
+
+from planner_scp.ros import env as ros_env
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+CLOCK_HZ = 10.0
+NODES = {  # executable: arguments (coarse grid, a fast simulator, few telemetry messages)
+    "recorder": [],
+    "planner_scp": ["--ros-args", "-p", "num_knots:=20", "-p", "initial_guess:=cold"],
+    "planner_trapezoidal": [],
+    "simulator": ["--ros-args", "-p", "real_time_factor:=10.0", "-p", "telemetry_rate_hz:=5.0",
+                  "-p", f"clock_rate_hz:={CLOCK_HZ}"],
+    "choreographer": [],
+}
+GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
+
+
+def _command(name: str) -> list[str]:
+    exe = BIN / name
+    if exe.is_file():  # the installed console script (what ros2 run starts)
+        return [str(exe)]
+    module, func = {"planner_scp": ("planner_scp.ros.node", "main")}.get(
+        name, ("choreographer_sim.ros.nodes", {"planner_trapezoidal": "trapezoidal_main"}.get(name, f"{name}_main")))
+    return [sys.executable, "-c", f"import sys; from {module} import {func}; sys.exit({func}())"]
+
+
+def _read(bag: Path) -> dict[str, list]:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out: dict[str, list] = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        for conn, _, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return out
+
+
+def test_separate_processes_fly_a_move_into_a_bag(tmp_path):
+    from diagnostic_msgs.msg import KeyValue
+    from geometry_msgs.msg import PoseStamped
+
+    from choreographer_sim.ros.system import MotionClient
+    from planner_scp.ros.qos import LATCHED_SUB, RELIABLE
+    from planner_scp.ros.runtime import RosRuntime
+
+    procs: dict[str, subprocess.Popen] = {}
+    with hard_timeout(150), ros_env.reserve_domain_id() as lease:
+        env = ros_env.loopback_environment(lease.domain_id)
+        env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+        logs = {}
+        try:
+            for name, args in NODES.items():
+                extra = ["--bag-dir", str(tmp_path / "bags"), "--run-id", "separate"] if name == "recorder" else []
+                logs[name] = (tmp_path / f"{name}.log").open("w")
+                procs[name] = subprocess.Popen([*_command(name), *extra, *args], env=env, stdout=logs[name],
+                                               stderr=subprocess.STDOUT, cwd=tmp_path)
+            with RosRuntime(domain_id=lease.domain_id) as rt:
+                client = rt.add(MotionClient(context=rt.context))
+                seen = rt.add(make_collector(rt.context, {"/mob/planner/register": (KeyValue, LATCHED_SUB),
+                                                          "/loc/pose": (PoseStamped, RELIABLE)}))
+                wait_for(lambda: {m.key for m in seen.get("/mob/planner/register") if m.value} >= {"scp", "trapezoidal"},
+                         60, "both planners to register")
+                wait_for(lambda: seen.get("/loc/pose"), 30, "the simulator's loc/pose")
+                wait_for(lambda: client._pub.get_subscription_count() >= 2, 30, "choreographer and recorder")
+                code, message, values = client.wait_result(client.send_move([GOAL]), 60)
+            assert code == 1, (message, values)
+            assert values["planner"] == "scp" and values["plan_num_knots"] == "20"
+            # stop the nodes, the recorder last, so that it records everything they published
+            for name in NODES:
+                if name != "recorder":
+                    procs[name].send_signal(signal.SIGINT)
+            for name in NODES:
+                if name != "recorder":
+                    assert procs[name].wait(30) == 0, (tmp_path / f"{name}.log").read_text()[-2000:]
+            procs["recorder"].send_signal(signal.SIGINT)
+            assert procs["recorder"].wait(30) == 0
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+                    p.wait(10)
+            for f in logs.values():
+                f.close()
+        for name in NODES:  # every node started in the environment the test chose
+            assert f"ROS_DOMAIN_ID={lease.domain_id}" in (tmp_path / f"{name}.log").read_text(), name
+    bag = _read(tmp_path / "bags" / "separate")
+    results = [m for m in bag["/mob/motion/result"]]
+    assert [kv.value for kv in results[0].values if kv.key == "response"] == ["1"]
+    assert len(bag["/gnc/control/goal"]) == 1 and bag["/gnc/control/result"] and bag["/gnc/control/feedback"]
+    assert bag["/mob/planner_scp/plan/result"] and bag["/loc/truth/pose"]
+    # /clock: every message the simulator published, CLOCK_HZ per sim second, in order
+    clock = np.array([m.clock.sec + 1e-9 * m.clock.nanosec for m in bag["/clock"]])
+    assert np.all(np.diff(clock) > 0)
+    expected = (clock[-1] - clock[0]) * CLOCK_HZ + 1
+    assert len(clock) >= 50 and abs(len(clock) - expected) <= 0.02 * expected + 1, (len(clock), expected)
+    last = bag["/loc/truth/pose"][-1].pose.position
+    assert np.linalg.norm(np.subtract([last.x, last.y, last.z], GOAL[0])) < 0.1  # it flew there
