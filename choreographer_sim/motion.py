@@ -64,12 +64,17 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
     ParamSpec("planner", "scp", "string", "registered planner to use (scp, trapezoidal, ...)", _nonempty),
     ParamSpec("environment", "iss", "string", "iss | granite | environment YAML: keep-in and flight modes", _env),
     ParamSpec("flight_mode", "nominal", "string", "Astrobee flight mode: off, nominal, difficult, quiet, precision"),
-    ParamSpec("zones_file", "", "string", "zone YAML (keepin/keepout lists); empty = the environment's keep-in"),
-    ParamSpec("keepout_boxes", [], "double_array", "extra keep-out boxes, 6 numbers each (min and max corner)",
+    ParamSpec("zones_file", "", "string", "zone YAML (keepin/keepout lists); empty = the environment's zone file "
+              "(config/zones/<environment>.yaml: on the ISS Astrobee's keep-in union and JEM keep-outs)"),
+    ParamSpec("keepout_boxes", [], "double_array", "virtual obstacles: boxes of 6 numbers each (min and max corner)",
               _flat_boxes),
+    ParamSpec("enable_collision_checking", True, "bool", "react to hazards on mob/mapper/hazard while a segment is "
+              "flown: halt and replan around them (enable_replanning) or end with OBSTACLE_DETECTED"),
+    ParamSpec("hazard_size", 0.1, "double", "side of the keep-out cube a hazard becomes for the replan, m",
+              _range(0.01, 2.0)),
     ParamSpec("enable_validation", True, "bool", "validate segments before flying them"),
     ParamSpec("enable_faceforward", True, "bool", "Astrobee face-forward (false halves the acceleration limits)"),
-    ParamSpec("enable_replanning", False, "bool", "on a tracking-tolerance violation: halt and replan"),
+    ParamSpec("enable_replanning", False, "bool", "on a tracking-tolerance violation or a hazard: halt and replan"),
     ParamSpec("max_replanning_attempts", 10, "int", "replans per motion", _range(1, 999)),
     ParamSpec("replanning_wait", 1.0, "double", "wait before a replan, s (wall clock)", _range(0.0, 3.0)),
     ParamSpec("desired_vel", -1.0, "double", "m/s; < 0: the flight mode's hard limit", _range(-1.0, 1.0)),
@@ -87,7 +92,8 @@ PARAMETERS: dict[str, ParamSpec] = {p.name: p for p in [
               _positive),
     ParamSpec("timeout_plan_response", 10.0, "double", "watchdog: planner feedback or result at least this often, s",
               _positive),
-    ParamSpec("robot_radius", 0.26, "double", "sphere radius validated against the zones, m", _range(0.0, 1.0)),
+    ParamSpec("robot_radius", 0.30, "double", "sphere radius validated against the zones, m (Astrobee's mapper "
+              "inflation: robot_radius 0.28 + collision_distance 0.02)", _range(0.0, 1.0)),
     ParamSpec("validation_rate", 10.0, "double", "resampling rate of the validation, Hz", _range(1.0, 100.0)),
     ParamSpec("pose_timeout", 1.0, "double", "loc/pose older than this (wall clock) counts as no pose; a MOVE "
               "or replan without one waits this long for one before CANNOT_QUERY_ROBOT_POSE, s", _positive),

@@ -13,12 +13,15 @@ VIOLATES_STATIONARY_ENDPOINT    the last setpoint is not at rest
 VIOLATES_HARD_LIMIT_*           speed / rate at any resampled point, linear / angular acceleration
                                 at any setpoint above the flight mode's hard limit (acceleration
                                 limits halved when not face-forward, as Astrobee does)
-VIOLATES_KEEP_IN                the robot sphere (radius ``robot_radius``) leaves the union of
-                                the keep-in boxes (checked at 27 points of the sphere)
-VIOLATES_KEEP_OUT               the robot sphere touches a keep-out box (exact box distance)
+VIOLATES_KEEP_IN                the robot sphere (radius ``robot_radius``: Astrobee inflates by
+                                0.30 m) leaves the union of the keep-in boxes (exact: the sphere
+                                keeps its radius from every notch of the union)
+VIOLATES_KEEP_OUT               the robot sphere touches a keep-out box or virtual obstacle (exact
+                                box distance)
 ==============================  ==================================================================
 
-The flight code's bitmask error (CHECK_ALL ANDed with single bits, so the stationary-endpoint and
+The zone geometry is :mod:`planner_scp.ros.zones`, the same the planner node plans with, so that a
+plan the planner returns passes here. The flight code's bitmask error (CHECK_ALL ANDed with single bits, so the stationary-endpoint and
 hard-limit checks never ran) and its swapped error codes are deliberately not reproduced.
 """
 
@@ -26,19 +29,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from itertools import product
 
 import numpy as np
 
 from choreographer_sim.codes import FlightMode, MotionResponse
 from choreographer_sim.zones import ZoneSet
 from planner_scp.core.segment import Segment
+from planner_scp.ros import zones as _zones
 
 MIN_CONTROL_RATE_HZ = 1.0
-VALIDATION_RATE_HZ = 10.0
-#: Unit directions sampled on the robot sphere for the keep-in test (centre, 6 faces, 12 edges, 8 corners).
-_SPHERE_DIRS = np.array([d for d in product((-1.0, 0.0, 1.0), repeat=3)])
-_SPHERE_DIRS = np.array([d / np.linalg.norm(d) if np.any(d) else d for d in _SPHERE_DIRS])
+VALIDATION_RATE_HZ = _zones.VALIDATION_RATE_HZ
 
 
 @dataclass(frozen=True)
@@ -56,20 +56,7 @@ class ValidationResult:
 
 def resample_times(segment: Segment, rate_hz: float = VALIDATION_RATE_HZ) -> np.ndarray:
     """Every ``1 / rate_hz`` from the first setpoint, plus every setpoint time, sorted and unique."""
-    grid = np.arange(segment.t[0], segment.t[-1], 1.0 / rate_hz)
-    return np.unique(np.concatenate([grid, segment.t]))
-
-
-def _inside_keep_in(points: np.ndarray, zones: ZoneSet, radius: float) -> np.ndarray:
-    """Whether the sphere of ``radius`` around each point lies in the union of keep-in boxes."""
-    ok = np.ones(points.shape[0], dtype=bool)
-    for d in _SPHERE_DIRS:
-        probe = points + radius * d
-        inside_any = np.zeros(points.shape[0], dtype=bool)
-        for box in zones.keep_in:
-            inside_any |= box.contains(probe)
-        ok &= inside_any
-    return ok
+    return _zones.resample_times(segment.t, rate_hz)
 
 
 def check_segment(segment: Segment, zones: ZoneSet, robot_radius: float, flight_mode: FlightMode,
@@ -124,27 +111,16 @@ def check_segment(segment: Segment, zones: ZoneSet, robot_radius: float, flight_
             return ValidationResult(code, f"{what} {values[k]:.4g} {unit} at t = {when[k]:.2f} s exceeds the "
                                     f"'{flight_mode.name}' hard limit {limit:.4g} {unit}", float(when[k]))
     # earliest keep-out or keep-in violation along the resampled path
-    first: tuple[int, int] | None = None  # (index, keep-out box or -1 for keep-in)
-    for i, box in enumerate(zones.keep_out):
-        sd, _ = box.signed_distance(pos)
-        bad = np.flatnonzero(sd < robot_radius)
-        if bad.size and (first is None or bad[0] < first[0]):
-            first = (int(bad[0]), i)
-    outside = np.flatnonzero(~_inside_keep_in(pos, zones, robot_radius))
-    if outside.size and (first is None or outside[0] < first[0]):
-        first = (int(outside[0]), -1)
-    if first is not None:
-        k, i = first
-        where = np.round(pos[k], 3).tolist()
-        if i >= 0:
-            sd = float(zones.keep_out[i].signed_distance(pos[k])[0])
-            name = zones.keep_out_names[i] if i < len(zones.keep_out_names) else f"keepout_{i}"
+    v = _zones.check_positions(pos, zones.keep_in, zones.all_keep_outs, robot_radius, zones.all_keep_out_names)
+    if v is not None:
+        where = np.round(pos[v.index], 3).tolist()
+        t = float(times[v.index])
+        if v.kind == "keep_out":
             return ValidationResult(MotionResponse.VIOLATES_KEEP_OUT,
-                                    f"keep-out zone '{name}' violated at t = {times[k]:.2f} s: the robot centre "
-                                    f"{where} is {sd:.3f} m from it (radius {robot_radius:g} m)", float(times[k]))
+                                    f"keep-out zone '{v.name}' violated at t = {t:.2f} s: the robot centre "
+                                    f"{where} is {v.distance:.3f} m from it (radius {robot_radius:g} m)", t)
         return ValidationResult(MotionResponse.VIOLATES_KEEP_IN,
-                                f"keep-in zones left at t = {times[k]:.2f} s: the robot sphere (radius "
-                                f"{robot_radius:g} m) around {where} is not inside the keep-in zones",
-                                float(times[k]))
+                                f"keep-in zones left at t = {t:.2f} s: the robot sphere (radius "
+                                f"{robot_radius:g} m) around {where} is not inside the keep-in zones", t)
     return ValidationResult(MotionResponse.SUCCESS, f"segment valid ({n} setpoints, {times.size} checked at "
                             f"{rate_hz:g} Hz)")

@@ -32,6 +32,9 @@ planner_scp:
     # robot and keep-out margin
     robot_radius: 0.26              # robot radius used against keep-out boxes, m
     clearance: 0.05                 # extra clearance from keep-out boxes beyond the radius, m
+    # zones (replaced at run time by what arrives on mob/mapper/zones)
+    zones_file: ""                  # zone YAML (keep-in union + keep-outs); empty = the environment's (config/zones/<env>.yaml)
+    zone_inflation: 0.3             # robot inflation against the zones, as the choreographer validates (Astrobee: 0.28 + 0.02), m
     # Astrobee Plan-goal fields, pushed by the choreographer before each plan
     faceforward: false              # Astrobee's face-forward flag; the SCP planner plans holonomic 6-DOF motions and only reports it
     desired_vel: 0.2                # speed limit, m/s

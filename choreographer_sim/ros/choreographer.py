@@ -49,7 +49,7 @@ from typing import Any, Protocol
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, ParameterValue, SetParametersResult
@@ -66,12 +66,15 @@ from choreographer_sim.codes import FlightMode, MotionResponse, MotionState, fli
 from choreographer_sim.validation import check_segment
 from choreographer_sim.zones import ZoneSet, boxes_from_flat, default_zones, load_zones
 from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import Box
 from planner_scp.core.segment import Segment
 from planner_scp.files.environment import load_environment
 from planner_scp.ros import convert as rc
 from planner_scp.ros.interface import REGISTER_TOPIC, ZONES_TOPIC, GoalId, PlanResponse, plan_topic
 from planner_scp.ros.qos import LATCHED, LATCHED_SUB, RELIABLE
 
+#: Astrobee's hazard input (ff_msgs/Hazard carries a geometry_msgs/PointStamped; here the point itself).
+HAZARD_TOPIC = "mob/mapper/hazard"
 #: loc/pose subscription: reliable, keep only the newest sample.
 LATEST_POSE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                          history=HistoryPolicy.KEEP_LAST)
@@ -94,6 +97,11 @@ class ControlInterface(Protocol):
     def stop(self) -> None:
         """Hold the current pose (cancels the segment, no done call)."""
         ...
+
+
+def _stamp_id(ns: int) -> GoalId:
+    """A stamp in ns as ``sec.nanosec`` (the exact text form of the sim-time stamps in the bag)."""
+    return GoalId(int(ns) // 1_000_000_000, int(ns) % 1_000_000_000)
 
 
 def _param_value(value: Any) -> ParameterValue:
@@ -160,6 +168,7 @@ class _Motion:
     last_feedback: Any = None
     monitor: motion.ToleranceMonitor | None = None
     replans: int = 0
+    hazards: list[Any] = field(default_factory=list)  # keep-out boxes of the hazards seen during this motion
     wait_until: float = 0.0
     last_motion_feedback: float = 0.0
     values: dict[str, Any] = field(default_factory=dict)
@@ -206,6 +215,7 @@ class ChoreographerNode(Node):
         self.create_subscription(Path, "mob/motion/goal", self._on_goal, RELIABLE)
         self.create_subscription(Header, "mob/motion/cancel", self._on_cancel, RELIABLE)
         self.create_subscription(KeyValue, REGISTER_TOPIC, self._on_register, LATCHED_SUB)
+        self.create_subscription(PointStamped, HAZARD_TOPIC, self._on_hazard, RELIABLE)
         # only the newest pose matters: a deep queue lets a busy executor judge a new goal (ALREADY_THERE,
         # the plan's start) against a pose from before the last flight (seen at 50x real time in bench/soak.py)
         self.create_subscription(PoseStamped, "loc/pose", self._on_pose, LATEST_POSE)
@@ -222,7 +232,14 @@ class ChoreographerNode(Node):
     def _build_zones(self, values: dict[str, Any]) -> ZoneSet:
         zones = load_zones(values["zones_file"]) if values["zones_file"] else default_zones(values["environment"])
         extra = boxes_from_flat(values["keepout_boxes"])
-        return zones.with_keep_outs(extra) if extra else zones
+        return zones.with_obstacles(extra) if extra else zones
+
+    def zones_now(self) -> ZoneSet:
+        """The zones, the virtual obstacles and the hazards of the motion in progress (what is validated)."""
+        m = self._motion
+        if m is None or not m.hazards:
+            return self.zones
+        return self.zones.with_obstacles(m.hazards, [f"hazard_{i}" for i in range(len(m.hazards))])
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         with self._lock:
@@ -250,7 +267,12 @@ class ChoreographerNode(Node):
 
     def _publish_zones(self) -> None:
         stamp = self.get_clock().now().to_msg()
-        self._pub_zones.publish(rc.zones_to_markers(self.zones.keep_in, self.zones.keep_out, stamp))
+        z = self.zones
+        hazards = self._motion.hazards if self._motion is not None else []
+        names = {rc.NS_KEEPIN: z.keep_in_names, rc.NS_KEEPOUT: z.keep_out_names, rc.NS_OBSTACLE: z.obstacle_names,
+                 rc.NS_HAZARD: [f"hazard_{i}" for i in range(len(hazards))]}
+        self._pub_zones.publish(rc.zones_to_markers(z.keep_in, z.keep_out, stamp, obstacles=z.obstacles,
+                                                    hazards=hazards, names=names))
 
     # ------------------------------------------------------------------ inputs
 
@@ -357,6 +379,35 @@ class ChoreographerNode(Node):
             if self.control is not None and self.state is MotionState.CONTROLLING:
                 self.control.stop()
             self._finish(MotionResponse.CANCELLED, "cancelled on request")
+
+    def _on_hazard(self, msg: PointStamped) -> None:
+        """Astrobee's transition [13]: a hazard while a segment is flown, with collision checking on, halts the
+        robot; with replanning on it is replanned around (the hazard becomes a keep-out cube of ``hazard_size``
+        for the rest of this motion), else the motion ends OBSTACLE_DETECTED. Ignored in any other state."""
+        point = np.array([msg.point.x, msg.point.y, msg.point.z], float)
+        frame = msg.header.frame_id
+        with self._lock:
+            m = self._motion
+            if frame not in ("", "world") or not np.all(np.isfinite(point)):
+                self.get_logger().warning(f"hazard ignored: frame '{frame}', point {point.tolist()}")
+                return
+            if m is None or self.state is not MotionState.CONTROLLING or not self._values["enable_collision_checking"]:
+                return
+            half = 0.5 * self._values["hazard_size"]
+            m.hazards.append(Box.from_corners(point - half, point + half, "hazard"))
+            where = np.round(point, 3).tolist()
+            m.values["hazards"] = len(m.hazards)
+            m.values["last_hazard"] = " ".join(f"{v:.4f}" for v in point)
+            assert self.control is not None
+            self.control.stop()
+            if self._values["enable_replanning"] and m.replans < self._values["max_replanning_attempts"]:
+                m.replans += 1
+                m.wait_until = time.monotonic() + self._values["replanning_wait"]
+                self._publish_zones()  # the planner plans the replan around it
+                self._set_state(MotionState.HALTING, "OBSTACLE_DETECTED")
+                self.get_logger().info(f"motion {m.goal_id}: hazard at {where}: halting to replan around it")
+                return
+            self._finish(MotionResponse.OBSTACLE_DETECTED, f"hazard detected at {where} (mob/mapper/hazard)")
 
     # ------------------------------------------------------------------ planning
 
@@ -560,7 +611,7 @@ class ChoreographerNode(Node):
         m.values["segment_points"] = len(segment)
         m.values["segment_duration_s"] = segment.duration
         if self._values["enable_validation"]:
-            verdict = check_segment(segment, self.zones, self._values["robot_radius"], m.mode,
+            verdict = check_segment(segment, self.zones_now(), self._values["robot_radius"], m.mode,
                                     self._values["enable_faceforward"], self._values["validation_rate"])
             m.values["validation"] = verdict.message
             if not verdict.ok:
@@ -583,6 +634,8 @@ class ChoreographerNode(Node):
         self._set_state(MotionState.CONTROLLING, "PLAN_SUCCESS")
         start_ns = self.control.execute(segment, lambda fb: self._on_control_feedback(token, fb),
                                         lambda done: self._on_control_done(token, done))
+        m.values.setdefault("control_start_stamp", str(_stamp_id(start_ns)))
+        m.values["segments_flown"] = int(m.values.get("segments_flown", 0)) + 1
         self._pub_segment.publish(rc.segment_to_path(segment, rc.ns_to_stamp(start_ns), "world", start_ns))
 
     def _on_control_feedback(self, token: int, fb: Any) -> None:
@@ -591,6 +644,8 @@ class ChoreographerNode(Node):
             if m is None or m.control_token != token or self.state is not MotionState.CONTROLLING:
                 return
             m.last_feedback = fb
+            if fb.start_ns and m.values.get("segments_flown") == 1:  # the start the controller reports
+                m.values["control_start_stamp"] = str(_stamp_id(fb.start_ns))
             e = fb.errors
             m.values["max_error_position"] = max(float(m.values.get("max_error_position", 0.0)), e.position)
             m.values["max_error_attitude"] = max(float(m.values.get("max_error_attitude", 0.0)), e.attitude)
@@ -615,6 +670,8 @@ class ChoreographerNode(Node):
             if m is None or m.control_token != token or self.state is not MotionState.CONTROLLING:
                 return
             err = done.errors
+            if done.stamp_ns:
+                m.values["control_end_stamp"] = str(_stamp_id(done.stamp_ns))
             if err is not None:
                 m.values["final_error_position"] = err.position
                 m.values["final_error_attitude"] = err.attitude
@@ -690,11 +747,17 @@ class ChoreographerNode(Node):
         m = self._motion
         assert m is not None
         self._cancel_plan()
+        fb = m.last_feedback
+        if "control_start_stamp" in m.values and "control_end_stamp" not in m.values and fb is not None \
+                and getattr(fb, "stamp_ns", 0):
+            m.values["control_end_stamp"] = str(_stamp_id(fb.stamp_ns))
         values = {k: v for k, v in m.values.items() if k not in ("plan_states", "plan_parameters")}
         values.update({"planner": m.planner, "plan_goal_id": str(m.plan_id) if m.plan_id else "",
                        "replan_attempts": m.replans, "duration_s": time.monotonic() - m.received,
                        "flight_mode": m.mode.name})
         self._motion = None
+        if m.hazards:  # a motion's hazards end with it
+            self._publish_zones()
         self._set_state(MotionState.STOPPED, code.name)
         self._reply(m.goal_id, code, message, values)
 

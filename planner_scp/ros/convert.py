@@ -10,8 +10,10 @@ them. Wire conventions (see README, "Topics"):
   angular velocity in body), ``accelerations[0]`` = (linear acceleration in world, angular
   acceleration in body), ``time_from_start`` from the segment start. That is ff_msgs/ControlState.
 * Status, feedback and results are ``diagnostic_msgs/DiagnosticStatus`` with key/value pairs.
-* Zones are ``visualization_msgs/MarkerArray`` CUBE markers, namespace ``keepin`` / ``keepout``,
-  axis-aligned (identity orientation), ``pose.position`` = centre, ``scale`` = size.
+* Zones are ``visualization_msgs/MarkerArray`` CUBE markers, axis-aligned (identity orientation),
+  ``pose.position`` = centre, ``scale`` = size, ``text`` = name; namespace ``keepin`` / ``keepout``
+  (Astrobee's static zones: the keep-in union and keep-out boxes), ``obstacle`` (virtual obstacles,
+  the choreographer's ``keepout_boxes``) and ``hazard`` (hazards reported on ``mob/mapper/hazard``).
 """
 
 from __future__ import annotations
@@ -38,6 +40,9 @@ from planner_scp.ros.requests import PlanRequest, PoseIn, Zones
 JOINT_NAME = "body"
 NS_KEEPIN = "keepin"
 NS_KEEPOUT = "keepout"
+NS_OBSTACLE = "obstacle"
+NS_HAZARD = "hazard"
+ZONE_NAMESPACES = (NS_KEEPIN, NS_KEEPOUT, NS_OBSTACLE, NS_HAZARD)
 
 
 # ----------------------------------------------------------------------------- time
@@ -354,15 +359,20 @@ def header(stamp: Time, frame_id: str = "") -> Header:
 
 
 def zones_to_markers(keep_in: Sequence[Box], keep_out: Sequence[Box], stamp: Time,
-                     frame_id: str = "world") -> MarkerArray:
-    """Zones as CUBE markers; the first marker is a DELETEALL so a new array replaces the old one."""
+                     frame_id: str = "world", obstacles: Sequence[Box] = (), hazards: Sequence[Box] = (),
+                     names: Mapping[str, Sequence[str]] | None = None) -> MarkerArray:
+    """Zones as CUBE markers (namespaces ``keepin``, ``keepout``, ``obstacle``, ``hazard``; ``text`` = the
+    zone's name from ``names[namespace]``); the first marker is a DELETEALL so a new array replaces the old one."""
     arr = MarkerArray()
     clear = Marker()
     clear.header.stamp = stamp
     clear.header.frame_id = frame_id
     clear.action = Marker.DELETEALL
     arr.markers.append(clear)
-    for ns, boxes, rgba in ((NS_KEEPIN, keep_in, (0.0, 1.0, 0.0, 0.1)), (NS_KEEPOUT, keep_out, (1.0, 0.0, 0.0, 0.5))):
+    names = names or {}
+    for ns, boxes, rgba in ((NS_KEEPIN, keep_in, (0.0, 1.0, 0.0, 0.1)), (NS_KEEPOUT, keep_out, (1.0, 0.0, 0.0, 0.5)),
+                            (NS_OBSTACLE, obstacles, (1.0, 0.5, 0.0, 0.6)), (NS_HAZARD, hazards, (1.0, 0.0, 1.0, 0.8))):
+        labels = list(names.get(ns, ()))
         for i, box in enumerate(boxes):
             m = Marker()
             m.header.stamp = stamp
@@ -374,6 +384,7 @@ def zones_to_markers(keep_in: Sequence[Box], keep_out: Sequence[Box], stamp: Tim
             m.pose = pose_msg(box.center, (0.0, 0.0, 0.0, 1.0))
             m.scale = _vec(box.size)
             m.color.r, m.color.g, m.color.b, m.color.a = rgba
+            m.text = labels[i] if i < len(labels) else f"{ns}_{i}"
             arr.markers.append(m)
     return arr
 
@@ -383,7 +394,7 @@ class ZoneTable:
 
     def __init__(self, frame_id: str = "world") -> None:
         self.frame_id = frame_id
-        self._boxes: dict[tuple[str, int], Box] = {}
+        self._boxes: dict[tuple[str, int], tuple[Box, str]] = {}
         self.received = False
         self.warnings: list[str] = []
 
@@ -399,7 +410,7 @@ class ZoneTable:
             if m.action == Marker.DELETE:
                 self._boxes.pop(key, None)
                 continue
-            if m.ns not in (NS_KEEPIN, NS_KEEPOUT):
+            if m.ns not in ZONE_NAMESPACES:
                 continue
             if m.type != Marker.CUBE:
                 self.warnings.append(f"zone marker {m.ns}/{m.id} ignored: type {m.type} is not CUBE")
@@ -414,7 +425,7 @@ class ZoneTable:
             c = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
             s = np.array([m.scale.x, m.scale.y, m.scale.z])
             try:
-                self._boxes[key] = Box.from_corners(c - s / 2, c + s / 2, f"{m.ns}[{m.id}]")
+                self._boxes[key] = (Box.from_corners(c - s / 2, c + s / 2, f"{m.ns}[{m.id}]"), m.text or f"{m.ns}_{m.id}")
             except ProblemError as exc:
                 self.warnings.append(f"zone marker {m.ns}/{m.id} ignored: {exc}")
         return self.zones
@@ -423,5 +434,9 @@ class ZoneTable:
     def zones(self) -> Zones:
         """The zones as the markers received so far define them."""
         keys = sorted(self._boxes)
-        return Zones(keep_in=tuple(self._boxes[k] for k in keys if k[0] == NS_KEEPIN),
-                     keep_out=tuple(self._boxes[k] for k in keys if k[0] == NS_KEEPOUT))
+        ins = [self._boxes[k] for k in keys if k[0] == NS_KEEPIN]
+        outs = [self._boxes[k] for k in keys if k[0] == NS_KEEPOUT]
+        obs = [self._boxes[k] for k in keys if k[0] in (NS_OBSTACLE, NS_HAZARD)]
+        return Zones(keep_in=tuple(b for b, _ in ins), keep_out=tuple(b for b, _ in outs),
+                     obstacles=tuple(b for b, _ in obs), keep_out_names=tuple(n for _, n in outs),
+                     obstacle_names=tuple(n for _, n in obs))

@@ -47,8 +47,9 @@ from planner_scp.core.errors import ProblemError
 from planner_scp.core.result import IterationRecord
 from planner_scp.core.segment import Segment
 from planner_scp.files.environment import load_environment
+from planner_scp.files.zones import zones_for
 from planner_scp.ros import convert as rc
-from planner_scp.ros.env import configure_loopback
+from planner_scp.ros.env import configure_node_environment
 from planner_scp.ros.guess_policy import choose_initial_guess, preload_initial_guess
 from planner_scp.ros.interface import (
     PLANNER_DESCRIPTION,
@@ -61,7 +62,16 @@ from planner_scp.ros.interface import (
 )
 from planner_scp.ros.params import PARAMETERS, PlannerSettings, validate_parameter
 from planner_scp.ros.qos import LATCHED, LATCHED_SUB, RELIABLE
-from planner_scp.ros.requests import PlanRequest, Zones, already_there, build_problem, check_request, response_for
+from planner_scp.ros.requests import (
+    PlanRequest,
+    Zones,
+    already_there,
+    build_problem,
+    check_request,
+    response_for,
+    segment_zone_violation,
+    zones_from_file,
+)
 
 FEEDBACK_PERIOD_S = 0.5
 _PARAM_TYPES = {"bool": ParameterType.PARAMETER_BOOL, "int": ParameterType.PARAMETER_INTEGER,
@@ -119,7 +129,7 @@ class PlannerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self._zone_table = rc.ZoneTable(self._frame_id)
-        self._zones = Zones()
+        self._zones = self._file_zones(self._settings)
 
         self._pub_register = self.create_publisher(KeyValue, REGISTER_TOPIC, LATCHED)
         self._pub_feedback = self.create_publisher(rc.DiagnosticStatus, plan_topic(PLANNER_NAME, "feedback"), RELIABLE)
@@ -160,6 +170,13 @@ class PlannerNode(Node):
             values.update({p.name: p.value for p in params if p.name in PARAMETERS})
             self._settings = PlannerSettings.from_parameters(values)
             self._frame_id = load_environment(self._settings.environment).frame_id
+            if any(p.name in ("zones_file", "environment") for p in params):
+                self._zones = self._file_zones(self._settings)
+
+    @staticmethod
+    def _file_zones(settings: PlannerSettings) -> Zones:
+        """The zones of ``zones_file`` or of the environment (until zones arrive on mob/mapper/zones)."""
+        return zones_from_file(zones_for(load_environment(settings.environment), settings.zones_file))
 
     @property
     def zones(self) -> Zones:
@@ -269,13 +286,18 @@ class PlannerNode(Node):
         job.max_iterations = config.max_iterations
         job.started = time.perf_counter()
         job.values.update({"num_knots": problem.num_knots, "horizon_s": problem.horizon_s,
-                           "initial_guess_requested": settings.initial_guess, "keep_out_zones": len(problem.obstacles)})
+                           "initial_guess_requested": settings.initial_guess, "keep_out_zones": len(problem.obstacles),
+                           "zone_keep_outs": len(problem.zone_keepouts)})
         if len(request.poses) > 2:
             job.values["ignored_waypoints"] = len(request.poses) - 2
         self._publish_feedback(job)
         result = plan(problem, config, initial_guess=guess,
                       callback=lambda rec: self._on_iteration(job, rec), should_stop=lambda: job.stop_requested)
         code, message = response_for(result)
+        if code is PlanResponse.SUCCESS and result.trajectory is not None:
+            result, why = self._keep_to_zones(job, problem, config, result)
+            if why:
+                code, message = PlanResponse.NO_PATH_EXISTS, why
         if note:
             message = f"{message} ({note})"
         job.values.update({
@@ -293,6 +315,38 @@ class PlannerNode(Node):
             def guess_msg() -> Path:
                 return rc.states_to_path(guess_traj.x, guess_traj.t, rc.goal_stamp(request.goal_id), env.frame_id)
         self._finish(job, code, message, segment=segment, guess=guess_msg)
+
+    def _keep_to_zones(self, job: _Job, problem: Any, config: Any, result: Any) -> tuple[Any, str]:
+        """Check the plan as the choreographer will (the zones, ``zone_inflation``); when it breaks a zone
+        keep-out the first plan left out (only the ones near the move go in), plan once more, from this
+        plan, with all of them. Returns the plan (iterations and times of both) and why it still fails ("")."""
+        from planner_scp.scp.gusto import plan
+
+        settings = job.settings
+
+        def violation(res: Any) -> str | None:
+            seg = Segment.from_trajectory(res.trajectory, problem.robot, settings.desired_rate)
+            return segment_zone_violation(seg, job.zones, settings.zone_inflation)
+
+        why = violation(result)
+        if why is None:
+            return result, ""
+        full = build_problem(job.request, settings, job.zones, all_zone_keepouts=True)
+        if len(full.zone_keepouts) > len(problem.zone_keepouts) and not job.stop_requested:
+            job.values["zone_replan"] = why
+            again = plan(full, config, initial_guess=result.trajectory,
+                         callback=lambda rec: self._on_iteration(job, rec), should_stop=lambda: job.stop_requested)
+            for key in ("scp_iterations", "qp_iterations", "solve_time_s", "qp_time_s"):
+                setattr(again, key, getattr(again, key) + getattr(result, key))
+            again.initial_guess, again.initial_trajectory = result.initial_guess, result.initial_trajectory
+            job.values["zone_keep_outs"] = len(full.zone_keepouts)
+            if not again.solved:
+                return again, (f"the plan broke the zones ({why}) and the plan with every zone keep-out "
+                               f"failed: {again.message}")
+            result, why = again, violation(again)
+            if why is None:
+                return result, ""
+        return result, f"the plan breaks the zones: {why}"
 
     def _on_iteration(self, job: _Job, rec: IterationRecord) -> None:
         job.scp_iteration = rec.iteration
@@ -400,15 +454,15 @@ def default_params_args(argv: Sequence[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run planner_scp planner_scp [--ros-args ...]``: run the node until Ctrl-C."""
     argv = list(sys.argv if argv is None else argv)
-    domain = configure_loopback()
-    rclpy.init(args=default_params_args(argv))
+    ros_env = configure_node_environment()  # the user's ROS_DOMAIN_ID (0 when unset), RMW and discovery
+    rclpy.init(args=default_params_args(argv), domain_id=ros_env.domain_id)
     try:
         node = PlannerNode()
     except ValueError as exc:
         print(f"planner_scp: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    node.get_logger().info(f"DDS on loopback only, ROS_DOMAIN_ID={domain}")
+    node.get_logger().info(ros_env.describe())
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

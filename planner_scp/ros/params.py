@@ -106,6 +106,18 @@ def _check_model_path(v: Any) -> str | None:
     return None
 
 
+def _check_zones_file(v: Any) -> str | None:
+    if not v:
+        return None
+    from planner_scp.files.zones import load_zone_file
+
+    try:
+        load_zone_file(v)
+    except ProblemError as exc:
+        return f"cannot load zones '{v}': {exc}"
+    return None
+
+
 #: Every parameter of the node, in declaration order, in the sections of config/planner_scp.yaml.
 SECTIONS: tuple[tuple[str, tuple[ParamSpec, ...]], ...] = (
     ("", (
@@ -154,6 +166,14 @@ SECTIONS: tuple[tuple[str, tuple[ParamSpec, ...]], ...] = (
     ("robot and keep-out margin", (
         ParamSpec("robot_radius", 0.26, "double", "robot radius used against keep-out boxes, m", _float_in(0.0, 1.0)),
         ParamSpec("clearance", 0.05, "double", "extra clearance from keep-out boxes beyond the radius, m",
+                  _float_in(0.0, 1.0)),
+    )),
+    ("zones (replaced at run time by what arrives on mob/mapper/zones)", (
+        ParamSpec("zones_file", "", "string",
+                  "zone YAML (keep-in union + keep-outs); empty = the environment's (config/zones/<env>.yaml)",
+                  _check_zones_file),
+        ParamSpec("zone_inflation", 0.30, "double",
+                  "robot inflation against the zones, as the choreographer validates (Astrobee: 0.28 + 0.02), m",
                   _float_in(0.0, 1.0)),
     )),
     ("Astrobee Plan-goal fields, pushed by the choreographer before each plan", (

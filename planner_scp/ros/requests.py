@@ -3,7 +3,8 @@ the response code of a finished plan.
 
 * :func:`check_request`: a plan request (``nav_msgs/Path``: poses[0] = current pose,
   poses[-1] = goal) -> the Astrobee Plan response code and a message when it is malformed.
-* :func:`build_problem`: request + settings + zones -> :class:`~planner_scp.core.problem.PlanProblem`.
+* :class:`Zones`: the zones a plan avoids; :func:`build_problem`: request + settings + zones ->
+  :class:`~planner_scp.core.problem.PlanProblem`.
 * :func:`response_for`: the core's :class:`~planner_scp.core.result.PlanStatus` -> Plan response code.
 """
 
@@ -17,9 +18,12 @@ from planner_scp.core.errors import QUATERNION_NORM_TOLERANCE, ProblemError
 from planner_scp.core.problem import MAX_OBSTACLES, Box, Limits, PlanProblem, State
 from planner_scp.core.quaternion import angle_between
 from planner_scp.core.result import PlanResult, PlanStatus
+from planner_scp.core.segment import Segment
 from planner_scp.files.environment import load_environment
+from planner_scp.files.zones import ZoneFile
 from planner_scp.ros.interface import GoalId, PlanResponse
 from planner_scp.ros.params import PlannerSettings
+from planner_scp.ros.zones import PlanningZones, check_positions, planning_zones, resample_times
 
 #: Moves smaller than this (both) are answered ALREADY_THERE without solving.
 ALREADY_THERE_POSITION_M = 1e-3
@@ -91,66 +95,86 @@ def already_there(request: PlanRequest) -> bool:
 
 @dataclass(frozen=True)
 class Zones:
-    """Keep-in and keep-out boxes as received on ``mob/mapper/zones``."""
+    """The zones a plan avoids, as received on ``mob/mapper/zones`` (or loaded from a zone file).
+
+    ``keep_in`` (their union) and ``keep_out`` are Astrobee's static zones; ``obstacles`` are the
+    virtual obstacles and hazards (marker namespaces ``obstacle`` / ``hazard``): a plan avoids both
+    kinds alike, but only ``obstacles`` are the "obstacle" a learned guess is told about.
+    """
 
     keep_in: tuple[Box, ...] = ()
     keep_out: tuple[Box, ...] = ()
+    obstacles: tuple[Box, ...] = ()
+    keep_out_names: tuple[str, ...] = ()
+    obstacle_names: tuple[str, ...] = ()
 
-    @property
-    def keep_in_bounds(self) -> Box | None:
-        """The bounding box of the keep-ins (what the flight planner uses as position bounds)."""
-        if not self.keep_in:
+    def planning(self, start: np.ndarray, goal: np.ndarray, settings: PlannerSettings,
+                 default_keep_in: Box) -> PlanningZones:
+        """The convex keep-in box and the zone keep-outs of one plan (:func:`planner_scp.ros.zones.planning_zones`);
+        without keep-in zones the keep-in is ``default_keep_in`` (the environment's)."""
+        return planning_zones(self.keep_in or (default_keep_in,), self.keep_out, start, goal, settings.zone_inflation,
+                              settings.robot_radius, settings.robot_radius + settings.clearance,
+                              keep_out_names=self.keep_out_names)
+
+    def violation(self, points: np.ndarray, inflation: float) -> str | None:
+        """Why the robot sphere inflated to ``inflation`` at ``points`` breaks a zone (None: it does not)."""
+        names = self.keep_out_names + self.obstacle_names
+        boxes = self.keep_out + self.obstacles
+        names = names if len(names) == len(boxes) else ()
+        v = check_positions(points, self.keep_in, boxes, inflation, names)
+        if v is None:
             return None
-        lo = np.min([b.lo for b in self.keep_in], axis=0)
-        hi = np.max([b.hi for b in self.keep_in], axis=0)
-        return Box.from_corners(lo, hi, "keep_in")
-
-    def keep_in_for(self, start: np.ndarray, goal: np.ndarray, radius: float) -> Box | None:
-        """The position bounds of one plan: the keep-in box that holds both start and goal (shrunk
-        by the radius) when one does, else the bounding box of all keep-ins.
-
-        The keep-in is a union of boxes (the JEM: main module plus the wider dock end); its
-        bounding box is convex but larger than the union, and a plan that uses the extra room fails
-        the choreographer's validation against the union. A box holding both ends is convex and
-        inside the union, so plans within it always validate.
-        """
-        for box in self.keep_in:
-            if box.contains(start, margin=radius) and box.contains(goal, margin=radius):
-                return box
-        return self.keep_in_bounds
+        where = np.round(np.asarray(points, float).reshape(-1, 3)[v.index], 3).tolist()
+        if v.kind == "keep_out":
+            return f"{where} is {v.distance:.3f} m from keep-out zone '{v.name}' (inflation {inflation:g} m)"
+        return f"the robot sphere (inflation {inflation:g} m) around {where} leaves the keep-in zones"
 
 
-def build_problem(request: PlanRequest, settings: PlannerSettings, zones: Zones) -> PlanProblem:
+def zones_from_file(zone_file: ZoneFile) -> Zones:
+    """The :class:`Zones` of a zone file (no obstacles)."""
+    return Zones(zone_file.keep_in, zone_file.keep_out, (), zone_file.keep_out_names)
+
+
+def build_problem(request: PlanRequest, settings: PlannerSettings, zones: Zones,
+                  planning: PlanningZones | None = None, all_zone_keepouts: bool = False) -> PlanProblem:
     """The planning problem for a checked request (raises ProblemError naming the field).
 
     Start = poses[0] at rest, goal = poses[-1] at rest; intermediate poses are not visited (as in
-    the flight planner). The keep-in is the received keep-in zone holding both ends, else their
-    bounding box (the environment's keep-in until zones arrive); keep-outs are the received boxes.
+    the flight planner). Keep-in: the convex box of :meth:`Zones.planning` (the environment's
+    keep-in when there are no keep-in zones); keep-outs: the virtual obstacles (``obstacles``, seen by
+    the learned guesses) and the zone keep-outs near the move (``zone_keepouts``: Astrobee's keep-out
+    zones and the notches of the keep-in union), all of them with ``all_zone_keepouts``. A start or
+    goal that breaks the zones (inflated by ``zone_inflation``) is refused, naming the zone.
     """
     env = load_environment(settings.environment)
     first, last = request.poses[0], request.poses[-1]
-    bounds = zones.keep_in_for(np.asarray(first.position, float), np.asarray(last.position, float),
-                               settings.robot_radius)
-    if bounds is not None:
-        env = replace(env, keep_in=bounds)
-    if len(zones.keep_out) > MAX_OBSTACLES:
-        raise ProblemError("zones", f"{len(zones.keep_out)} keep-out zones; at most {MAX_OBSTACLES} are supported")
-    start = State(position=np.asarray(first.position, float), orientation=np.asarray(first.orientation, float)
-                  / np.linalg.norm(first.orientation))
-    goal = State(position=np.asarray(last.position, float), orientation=np.asarray(last.orientation, float)
-                 / np.linalg.norm(last.orientation))
+    p0, p1 = np.asarray(first.position, float), np.asarray(last.position, float)
+    if zones.keep_in or zones.keep_out:
+        static = Zones(zones.keep_in or (env.keep_in,), zones.keep_out, (), zones.keep_out_names)
+        for label, p in (("start", p0), ("goal", p1)):
+            why = static.violation(p, settings.zone_inflation)
+            if why:
+                raise ProblemError(f"{label}.position", f"the {label} breaks the zones: {why}")
+    planning = planning if planning is not None else zones.planning(p0, p1, settings, env.keep_in)
+    env = replace(env, keep_in=planning.keep_in)
+    zone_keepouts = planning.all_keep_outs if all_zone_keepouts else planning.keep_outs
+    count = len(zones.obstacles) + len(planning.all_keep_outs)
+    if count > MAX_OBSTACLES:
+        raise ProblemError("zones", f"{count} keep-out zones around the move; at most {MAX_OBSTACLES} are supported")
+    start = State(position=p0, orientation=np.asarray(first.orientation, float) / np.linalg.norm(first.orientation))
+    goal = State(position=p1, orientation=np.asarray(last.orientation, float) / np.linalg.norm(last.orientation))
     limits = Limits.from_flight_mode(env.robot, settings.desired_vel, settings.desired_accel,
                                      settings.desired_omega, settings.desired_alpha)
     horizon = settings.horizon_s if settings.horizon_rule == "fixed" else None
     num_knots = settings.num_knots or None
     time_step = settings.time_step_s if not settings.num_knots else None
     try:
-        return PlanProblem.create(env, start, goal, list(zones.keep_out), limits=limits, horizon_s=horizon,
+        return PlanProblem.create(env, start, goal, list(zones.obstacles), limits=limits, horizon_s=horizon,
                                   num_knots=num_knots, time_step_s=time_step, robot_radius=settings.robot_radius,
                                   clearance=settings.clearance, name=f"goal {request.goal_id}",
                                   goal_position_tolerance=settings.goal_tolerance_pos,
                                   goal_attitude_tolerance=settings.goal_tolerance_att,
-                                  horizon_margin=settings.horizon_margin)
+                                  horizon_margin=settings.horizon_margin, zone_keepouts=zone_keepouts)
     except ProblemError as exc:
         if exc.field == "num_knots" and time_step is not None:
             raise ProblemError("time_step_s", f"{exc.reason} (N = ceil(horizon / time_step_s); "
@@ -158,6 +182,14 @@ def build_problem(request: PlanRequest, settings: PlannerSettings, zones: Zones)
         raise
 
 
+def segment_zone_violation(segment: Segment, zones: Zones, inflation: float) -> str | None:
+    """The choreographer's zone check of a segment (resampled at 10 Hz plus its setpoints, the robot
+    inflated by ``inflation``): why it fails, or None."""
+    if not (zones.keep_in or zones.keep_out or zones.obstacles):
+        return None
+    times = resample_times(segment.t)
+    positions = segment.sample_many(times)[0]
+    return zones.violation(positions, inflation)
 
 
 def response_for(result: PlanResult) -> tuple[PlanResponse, str]:

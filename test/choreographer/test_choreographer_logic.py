@@ -198,11 +198,24 @@ def test_tolerances():
     assert motion.ToleranceMonitor(NOMINAL).update(9.0, 0.0, 0.0, 5.0, 5.0) is None  # vel/omega tolerances are off
 
 
-def test_zone_files():
+def test_zone_files(tmp_path):
     zones = load_zones(config_dir() / "zones" / "iss.yaml")
-    assert len(zones.keep_in) == 1 and len(zones.keep_out) == 4 and zones.keep_out_names[0] == "jem_aft_stbd"
-    assert np.all(zones.keep_out[3].lo < zones.keep_out[3].hi)  # flipped corners are normalised
+    # Astrobee's ISS zones: 26 keep-in boxes (the JEM: boxes 7 and 8) and the 4 JEM keep-outs
+    assert len(zones.keep_in) == 26 and len(zones.keep_out) == 4 and zones.keep_out_names[0] == "jem_aft_stbd"
+    main, aft = zones.keep_in[6], zones.keep_in[7]
+    np.testing.assert_allclose([*main.lo, *main.hi], [9.8595, -9.2365, 3.7831, 11.9950, -2.7532, 5.9180])
+    np.testing.assert_allclose([*aft.lo, *aft.hi], [9.5359, -11.6365, 3.7506, 12.3359, -9.2365, 5.9506])
+    np.testing.assert_allclose(zones.keep_out[2].lo, [9.5142, -10.5559, 4.5099])  # JEM keep-out 3, by the dock
+    jem = load_environment("iss").keep_in  # the environment's box is the JEM's bounding box, not the union
+    np.testing.assert_allclose([*jem.lo, *jem.hi], [*aft.lo, *aft.hi[:1], main.hi[1], aft.hi[2]], atol=1e-3)
+    default = default_zones("iss")  # the choreographer's default (zones_file empty)
+    assert default.keep_in_names == zones.keep_in_names and default.keep_out_names == zones.keep_out_names
+    np.testing.assert_array_equal([b.lo for b in default.keep_in], [b.lo for b in zones.keep_in])
     assert len(load_zones(config_dir() / "zones" / "granite.yaml").keep_in) == 1
+    flipped = tmp_path / "z.yaml"
+    flipped.write_text("keepin: [{min: [0, 0, 0], max: [2, 2, 2]}]\nkeepout: [{min: [1, 0.5, 1], max: [0.5, 1, 0.2]}]\n")
+    box = load_zones(flipped).keep_out[0]
+    np.testing.assert_allclose([*box.lo, *box.hi], [0.5, 0.5, 0.2, 1, 1, 1])  # corners in any order
     with pytest.raises(ProblemError, match="multiple of 6"):
         boxes_from_flat([1.0] * 7)
 

@@ -57,10 +57,10 @@ def test_node_limits_enforced():
     assert validate_parameter("num_knots", MAX_KNOTS) is None
     assert "num_knots" in (validate_parameter("num_knots", MAX_KNOTS + 1) or "")
     settings = PlannerSettings.from_parameters({"num_knots": 20})
-    zones = Zones(keep_out=tuple(Box.from_corners(b["min"], b["max"], f"k{i}")
-                                 for i, b in enumerate(_boxes(MAX_OBSTACLES + 1))))
+    zones = Zones(obstacles=tuple(Box.from_corners(b["min"], b["max"], f"k{i}")
+                                  for i, b in enumerate(_boxes(MAX_OBSTACLES + 1))))
     req = PlanRequest(GoalId(1, 0), "world", (PoseIn(*START), PoseIn(*FAR_GOAL)))
-    with pytest.raises(ProblemError, match="65 keep-out zones; at most 64"):
+    with pytest.raises(ProblemError, match="65 keep-out zones around the move; at most 64"):
         build_problem(req, settings, zones)
 
 

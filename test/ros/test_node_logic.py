@@ -130,23 +130,34 @@ def test_build_problem_follows_settings_and_zones():
     s = PlannerSettings.from_parameters({"num_knots": 0, "time_step_s": 0.5, "robot_radius": 0.2})
     keep_in = (Box.from_corners([10.0, -8.0, 4.0], [12.0, -5.0, 6.0]), Box.from_corners([10.5, -9.0, 4.5], [11.5, -7.5, 5.5]))
     keep_out = (Box.from_corners([10.95, -6.95, 4.3], [11.05, -6.85, 4.4]),)
-    p = build_problem(request(START, GOAL), s, Zones(keep_in, keep_out))
+    obstacle = (Box.from_corners([11.5, -6.0, 4.5], [11.6, -5.9, 4.6]),)
+    p = build_problem(request(START, GOAL), s, Zones(keep_in, keep_out, obstacle))
     assert p.num_knots == math.ceil(p.horizon_s / 0.5 - 1e-9) and p.robot_radius == 0.2
-    # START and GOAL both lie in the first keep-in box: that box (inside the union) bounds the plan
-    np.testing.assert_allclose(p.environment.keep_in.lo, [10.0, -8.0, 4.0])
-    np.testing.assert_allclose(p.environment.keep_in.hi, [12.0, -5.0, 6.0])
-    # ends in different boxes: the bounding box of the keep-ins (the flight planner's bounds)
+    # START and GOAL both lie in the first keep-in box: that box (inside the union) bounds the plan, shrunk by
+    # zone_inflation - robot_radius so that the planner's own wall margin (the radius) keeps the inflation
+    np.testing.assert_allclose(p.environment.keep_in.lo, [10.1, -7.9, 4.1])
+    np.testing.assert_allclose(p.environment.keep_in.hi, [11.9, -5.1, 5.9])
+    # the static keep-out near the move is a zone keep-out, grown by the inflation beyond the planner's own margin
+    # (0.30 - 0.2 - 0.05 m); the virtual obstacle is the obstacle a guess sees
+    assert len(p.zone_keepouts) == 1 and p.obstacles == obstacle and p.keep_outs[0] is obstacle[0]
+    np.testing.assert_allclose(p.zone_keepouts[0].lo, keep_out[0].lo - 0.05)
+    # ends in different boxes: the keep-ins' bounding box around the move, the union's notches as keep-outs
     across = build_problem(request(START, PoseIn((11.0, -8.6, 5.0), START.orientation)), s, Zones(keep_in, keep_out))
-    np.testing.assert_allclose(across.environment.keep_in.lo, [10.0, -9.0, 4.0])
-    assert len(p.obstacles) == 1
+    np.testing.assert_allclose(across.environment.keep_in.lo, [10.1, -8.9, 4.1])
+    notch = across.zone_keepouts[:-1] if across.zone_keepouts else ()
+    assert len(across.zone_keepouts) >= 2 and all(b.hi[1] <= -8.0 + 0.05 + 1e-9 for b in notch)  # y < -8: box 2 only
     fixed = PlannerSettings.from_parameters({"horizon_rule": "fixed", "horizon_s": 30.0, "num_knots": 40})
     p2 = build_problem(request(START, GOAL), fixed, Zones())
-    assert p2.horizon_s == 30.0 and p2.num_knots == 40 and p2.environment.keep_in == load_environment("iss").keep_in
+    env_box = load_environment("iss").keep_in
+    assert p2.horizon_s == 30.0 and p2.num_knots == 40
+    np.testing.assert_allclose(p2.environment.keep_in.lo, env_box.lo + 0.04)  # no zones: the environment's box
     with pytest.raises(ProblemError, match="time_step_s"):
         build_problem(request(START, GOAL), PlannerSettings.from_parameters(
             {"num_knots": 0, "time_step_s": 0.001}), Zones())
     with pytest.raises(ProblemError, match="goal.position"):
         build_problem(request(START, PoseIn((30.0, -6.8, 5.0), GOAL.orientation)), s, Zones())
+    with pytest.raises(ProblemError, match="goal breaks the zones.*keepout_0"):  # a goal by a keep-out zone
+        build_problem(request(START, PoseIn((11.0, -6.9, 4.6), GOAL.orientation)), s, Zones(keep_in, keep_out))
 
 
 def test_response_codes_never_report_a_failure_as_zero():

@@ -139,7 +139,7 @@ def test_validation_rejects_a_segment_through_a_keep_out_and_scp_avoids_it():
           SimSystem(domain_id=lease.domain_id, record=False, planner_params={"num_knots": 30},
                     choreographer_params=chor, simulator_params=sim) as system):
             system.wait_ready()
-            wait_for(lambda: len(system.planner.zones.keep_out) == 1, 5.0, "the planner to receive the zones")
+            wait_for(lambda: len(system.planner.zones.obstacles) == 1, 5.0, "the planner to receive the zones")
             code, message, values = system.move([goal], timeout_s=30)
             assert code == MotionResponse.VIOLATES_KEEP_OUT, message
             assert "keep-out zone 'keepout_0' violated" in message and values["planner"] == "trapezoidal"
