@@ -214,7 +214,12 @@ class MissionRunner:
                         trajectories=len(m.trajectories))
             self.out(f"mission {m.name}: {len(m.trajectories)} trajectories in '{env}', bag {system.bag_path}")
             for label, pose in (("undock", m.undock), ("home", m.home)):
-                code, message, _ = self._move(pose, label)
+                if label == "undock":  # Astrobee's dock action: its own straight move, exempt from zone validation
+                    self._set(system.choreographer, {"enable_validation": False})
+                try:
+                    code, message, _ = self._move(pose, label)
+                finally:
+                    self._set(system.choreographer, {"enable_validation": True})
                 self.out(f"  {label}: {code} {message}")
                 if code not in MOTION_SUCCESS:
                     raise RuntimeError(f"{label} failed ({code}): {message}")
