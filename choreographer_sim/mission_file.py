@@ -29,6 +29,8 @@ Schema (YAML)::
         overrides: {time_step_s: 0.4}            # optional, on top of defaults
     faults:                          # optional injected faults (tests, rehearsals)
       - {trajectory: T05, mode: warm, leg: 0, type: localization_loss, at_s: 3.0, duration_s: 20.0}
+      - {trajectory: T06, mode: cold, leg: 1, type: hazard, at_s: 2.0, position: [x, y, z]}
+        # a hazard on mob/mapper/hazard at_s (sim) into the flight; position default: the middle of the leg
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from planner_scp.core.errors import ProblemError
+from planner_scp.core.errors import ProblemError, check_vector
 from planner_scp.core.problem import Box, Environment, State
 from planner_scp.files.environment import load_environment
 from planner_scp.files.mapping import read_mapping
@@ -52,7 +54,7 @@ MODES = ("cold", "warm")
 #: planner parameters a mission may set (names of the planner_scp node's parameters)
 PLANNER_PARAMETERS = {"time_step_s", "num_knots", "max_iterations", "osqp_max_iter", "osqp_eps_abs", "osqp_eps_rel",
                       "convergence_tolerance", "max_time", "robot_radius", "clearance", "initial_guess", "model_path"}
-FAULT_TYPES = ("localization_loss",)
+FAULT_TYPES = ("localization_loss", "hazard")
 #: initial guesses a mode may use (``nn``: the paper's MLP; ``nn_set``: the obstacle-set model)
 GUESSES = ("cold", "nn", "nn_set", "auto", "geometric")
 
@@ -91,6 +93,7 @@ class Fault:
     type: str
     at_s: float
     duration_s: float
+    position: tuple[float, float, float] | None = None  # hazard: where (default: the middle of the leg)
 
 
 @dataclass(frozen=True)
@@ -223,7 +226,8 @@ def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
     faults = []
     for i, fd in enumerate(data.get("faults") or []):
         name = f"faults[{i}]"
-        fd = _keys(fd, {"trajectory", "mode", "leg", "type", "at_s", "duration_s"}, name, ("trajectory", "type"))
+        fd = _keys(fd, {"trajectory", "mode", "leg", "type", "at_s", "duration_s", "position"}, name,
+                   ("trajectory", "type"))
         if str(fd["trajectory"]) not in ids:
             raise MissionError(f"{name}.trajectory", f"no trajectory '{fd['trajectory']}'")
         if fd["type"] not in FAULT_TYPES:
@@ -231,8 +235,16 @@ def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
         mode = fd.get("mode", "warm")
         if mode not in MODES:
             raise MissionError(f"{name}.mode", "cold | warm")
+        position = None
+        if "position" in fd:
+            if fd["type"] != "hazard":
+                raise MissionError(f"{name}.position", "only a hazard fault has a position")
+            try:
+                position = tuple(float(v) for v in check_vector(fd["position"], 3, f"{name}.position"))
+            except ProblemError as exc:
+                raise MissionError(exc.field, exc.reason) from None
         faults.append(Fault(str(fd["trajectory"]), mode, int(fd.get("leg", 0)), fd["type"], float(fd.get("at_s", 2.0)),
-                            float(fd.get("duration_s", 30.0))))
+                            float(fd.get("duration_s", 30.0)), position))
     return Mission(name=str(data["name"]), environment=env, dock=dock, undock=undock, home=home,
                    trajectories=tuple(trajectories), modes=modes, planner=str(data.get("planner", "scp")),
                    fallback_planner=str(data.get("fallback_planner", "trapezoidal")),

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from choreographer_sim.mission_file import Mission, MissionError, Pose, load_mission
 
 #: choreographer dynamic parameters for each mission planner parameter
@@ -207,6 +209,9 @@ class MissionRunner:
             from diagnostic_msgs.msg import DiagnosticStatus
 
             self._pub_event = system.client.create_publisher(DiagnosticStatus, "/mission/event", RELIABLE)
+            from geometry_msgs.msg import PointStamped
+
+            self._pub_hazard = system.client.create_publisher(PointStamped, "mob/mapper/hazard", RELIABLE)
             self.telemetry = _Telemetry(system.client)
             system.wait_ready(timeout_s=60.0, topics=(*CORE_TOPICS, *MISSION_TOPICS))
             summary = MissionSummary(m.name, str(system.bag_path))
@@ -270,6 +275,7 @@ class MissionRunner:
         with self.telemetry.lock:
             self.telemetry.last_status = {}
         fault = m.fault_for(traj.id, mode, leg)
+        flying_since: float | None = None  # hazard faults count at_s from the start of the flight
         t_start = time.monotonic()
         gid = system.client.send_move([(goal.position, goal.orientation)])
         fault_on = False
@@ -282,8 +288,17 @@ class MissionRunner:
             except TimeoutError:
                 pass
             elapsed = time.monotonic() - t_start
-            if fault is not None and not fault_on and elapsed * self.real_time_factor >= fault.at_s:
+            if fault is not None and fault.type == "hazard" and flying_since is None \
+                    and system.choreographer.state.name == "CONTROLLING":
+                flying_since = time.monotonic()
+            if fault is not None and not fault_on and fault.type == "localization_loss" \
+                    and elapsed * self.real_time_factor >= fault.at_s:
                 self._inject_loss()
+                fault_on = True
+            if fault is not None and not fault_on and flying_since is not None \
+                    and (time.monotonic() - flying_since) * self.real_time_factor >= fault.at_s:
+                start = traj.legs(m.home)[leg][0].position
+                self._inject_hazard(fault.position or tuple(0.5 * (np.asarray(start) + np.asarray(goal.position))))
                 fault_on = True
             with self.telemetry.lock:
                 lost = self.telemetry.lost
@@ -305,8 +320,18 @@ class MissionRunner:
                              time.monotonic() - t_start)
         if aborted:
             self._event("abort", reason, reason=reason, motion_response=code, **labels)
-        self._event("leg_end", message, motion_response=code, **labels)
+        self._event("leg_end", message, motion_response=code, motion_goal_id=str(gid), **labels)
         return outcome
+
+    def _inject_hazard(self, position: Sequence[float]) -> None:
+        """A hazard at ``position`` on mob/mapper/hazard (what Astrobee's mapper reports)."""
+        from geometry_msgs.msg import PointStamped
+
+        msg = PointStamped()
+        msg.header.frame_id = "world"
+        msg.header.stamp = self.system.client.get_clock().now().to_msg()
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in position)
+        self._pub_hazard.publish(msg)
 
     def _inject_loss(self) -> None:
         """A lost-confidence region around the whole keep-in box: the next estimate is 'lost'."""

@@ -1,4 +1,5 @@
-# The short session with an injected localization loss on S1 (warm, leg 0): abort, fallback, continue.
+# The short session with an injected localization loss on S1 (warm, leg 0) and a hazard on S2 (warm, leg 1):
+# abort, fallback, continue.
 name: short_fault
 environment: iss
 dock: {position: [10.5, -9.25, 4.5], orientation: [0, 0, 0, 1]}
@@ -13,3 +14,4 @@ trajectories:
     obstacles: [{min: [10.8, -7.1, 4.8], max: [11.0, -7.0, 5.0]}]
 faults:
   - {trajectory: S1, mode: warm, leg: 0, type: localization_loss, at_s: 5.0}
+  - {trajectory: S2, mode: warm, leg: 1, type: hazard, at_s: 2.0}   # mob/mapper/hazard mid-flight: OBSTACLE_DETECTED

@@ -51,11 +51,12 @@ def flown(tmp_path_factory):
 def test_short_session_flies_aborts_and_continues(flown):
     summary, lines, _ = flown
     assert Path(summary.bag, "metadata.yaml").is_file()
-    assert summary.aborted_trajectories == ["S1"]  # the injected localization loss on S1 warm
+    assert summary.aborted_trajectories == ["S1", "S2"]  # the injected localization loss, the injected hazard
     s2 = [leg for leg in summary.legs if leg.trajectory == "S2"]
-    assert len(s2) == 4 and all(leg.response == 1 and not leg.aborted for leg in s2)  # the session went on
+    assert len(s2) == 4 and all(leg.response == 1 and not leg.aborted for leg in s2[:3])  # the session went on
+    assert s2[3].response == -5 and s2[3].aborted and (s2[3].mode, s2[3].leg) == ("warm", 1)  # OBSTACLE_DETECTED
     aborted = [leg for leg in summary.legs if leg.aborted]
-    assert len(aborted) == 1 and "localization" in aborted[0].reason and aborted[0].mode == "warm"
+    assert len(aborted) == 2 and "localization" in aborted[0].reason and aborted[0].mode == "warm"
     assert any("ABORTED" in line and "recovery to HOME" in line for line in lines)
     assert lines[-1].startswith("mission short_fault:")
     assert any("cold leg 1/2" in line and "QP it" in line for line in lines)  # progress with plan figures
@@ -76,7 +77,7 @@ def test_analysis_of_the_session_bag(flown, tmp_path):
     assert int(rows[("Obs_Seen", "cold")]["n"]) == 2 and int(rows[("Obs_Seen", "warm")]["n"]) == 2
     # S1 warm leg 0 is aborted by the injected loss: its plan may or may not have finished first
     assert int(rows[("Trans+RotOnly", "cold")]["n"]) == 2 and int(rows[("Trans+RotOnly", "warm")]["n"]) <= 1
-    assert report["aborted_legs"] == 1
+    assert report["aborted_legs"] == 2
     counts = report["topic_counts"]
     for topic in ("/loc/truth/pose", "/gnc/ekf", "/mob/motion/result", "/mission/event", "/rosout"):
         assert counts.get(topic, 0) > 0, topic
