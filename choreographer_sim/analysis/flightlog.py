@@ -4,6 +4,14 @@ Only the bags are read (rosbags' AnyReader), never any planner memory. Plans are
 the mission leg active when their status was published (``/mission/event`` leg_start/leg_end
 events carry trajectory id, category, cold/warm mode and leg index). A corrupt or truncated bag
 raises :class:`BagError` naming the file and saying how much was read before the damage.
+
+Two time bases live in a bag and are never mixed: *log time* (when the recorder received a
+message) orders the mission events, plan statuses and motion results; the *header stamps* of the
+simulator's messages (sim time) time the flight. A leg's flight is the window
+``[control_start_stamp, control_end_stamp]`` of its motion result (sim time), its reference the
+segments the controller flew (``/gnc/ctl/segment``, stamped with their start) and its flown path
+the poses stamped inside that window: ``/loc/truth/pose`` when the bag has it, else the estimate
+``/loc/pose``, else ``/gnc/ekf`` (a real robot's bag has no truth).
 """
 
 from __future__ import annotations
@@ -14,10 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
+from planner_scp.core.segment import Segment
+
 PLAN_STATUS = "/mob/planner_scp/plan/status"
 PLAN_GUESS = "/mob/planner_scp/plan/initial_guess"
 PLAN_RESULT = "/mob/planner_scp/plan/result"
 TRUTH = "/loc/truth/pose"
+LOC_POSE = "/loc/pose"
+EKF = "/gnc/ekf"
+#: where the flown path comes from, best first
+FLOWN_SOURCES = (TRUTH, LOC_POSE, EKF)
+CTL_SEGMENT = "/gnc/ctl/segment"
 MISSION = "/mission/event"
 MOTION_RESULT = "/mob/motion/result"
 
@@ -42,7 +57,8 @@ def _num(text: str) -> float | int | str:
         return text
 
 
-_TEXT_KEYS = {"goal_id", "trajectory", "category", "mode", "event", "initial_guess", "plan_status", "reason"}
+_TEXT_KEYS = {"goal_id", "trajectory", "category", "mode", "event", "initial_guess", "plan_status", "reason",
+              "motion_goal_id", "plan_goal_id", "control_start_stamp", "control_end_stamp"}
 
 
 def _values(msg) -> dict[str, object]:
@@ -87,6 +103,33 @@ class LegRecord:
     values: dict[str, object] = field(default_factory=dict)
 
 
+def stamp_seconds(text: object) -> float:
+    """A ``sec.nanosec`` stamp (as the nodes write them) in seconds; NaN when absent or malformed."""
+    sec, _, nsec = str(text).partition(".")
+    try:
+        return int(sec) + int(nsec.ljust(9, "0")[:9]) * 1e-9
+    except ValueError:
+        return math.nan
+
+
+@dataclass
+class MotionRecord:
+    """One ``/mob/motion/result``: log time, goal id, response, message, values."""
+
+    time_s: float
+    bag: str
+    goal_id: str
+    response: int
+    message: str
+    values: dict[str, object]
+
+    @property
+    def control_window(self) -> tuple[float, float]:
+        """(start, end) of the flight, sim-time stamps in seconds (NaN when nothing was flown)."""
+        return (stamp_seconds(self.values.get("control_start_stamp", "")),
+                stamp_seconds(self.values.get("control_end_stamp", "")))
+
+
 @dataclass
 class PathArrays:
     t: np.ndarray  # bag time for recorded streams, time from start for planned ones
@@ -102,7 +145,13 @@ class FlightLog:
     legs: list[LegRecord] = field(default_factory=list)
     guesses: dict[str, PathArrays] = field(default_factory=dict)  # key: bag|goal_id
     results: dict[str, PathArrays] = field(default_factory=dict)
-    truth: dict[str, PathArrays] = field(default_factory=dict)  # key: bag
+    result_segments: dict[str, Segment] = field(default_factory=dict)  # key: bag|goal_id
+    motions: dict[str, MotionRecord] = field(default_factory=dict)  # key: bag|goal_id
+    #: per bag, the flown path (t = header stamps, sim time) from the best source the bag has
+    flown: dict[str, PathArrays] = field(default_factory=dict)
+    flown_source: dict[str, str] = field(default_factory=dict)
+    #: per bag, the segments the controller flew: (start stamp in s, segment), by start
+    control_segments: dict[str, list[tuple[float, Segment]]] = field(default_factory=dict)
     events: list[tuple[float, str, dict]] = field(default_factory=list)
     topic_counts: dict[str, int] = field(default_factory=dict)
 
@@ -119,6 +168,32 @@ def _path_arrays(msg, stamp0: float | None = None) -> PathArrays:
     if stamp0 is not None and t.size:
         t = t - stamp0
     return PathArrays(t, pos, quat)
+
+
+def _segment(msg) -> Segment:
+    """A MultiDOFJointTrajectory (rosbags) as a core Segment (missing velocities/accelerations: zero)."""
+    pts = msg.points
+    k = len(pts)
+    rows = np.zeros((k, 19))
+    t = np.zeros(k)
+    for i, p in enumerate(pts):
+        tr = p.transforms[0]
+        rows[i, 0:7] = (tr.translation.x, tr.translation.y, tr.translation.z, tr.rotation.x, tr.rotation.y,
+                        tr.rotation.z, tr.rotation.w)
+        for col, items in ((7, p.velocities), (13, p.accelerations)):
+            if items:
+                v = items[0]
+                rows[i, col:col + 6] = (v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z)
+        t[i] = p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+    return Segment(t=t, position=rows[:, 0:3], orientation=rows[:, 3:7], velocity=rows[:, 7:10],
+                   omega=rows[:, 10:13], accel=rows[:, 13:16], alpha=rows[:, 16:19])
+
+
+def _pose_of(topic: str, msg) -> tuple[float, list[float], list[float]]:
+    """(header stamp s, position, quaternion) of a PoseStamped or an Odometry."""
+    pose = msg.pose.pose if topic == EKF else msg.pose
+    p, q = pose.position, pose.orientation
+    return _stamp(msg.header), [p.x, p.y, p.z], [q.x, q.y, q.z, q.w]
 
 
 def _trajectory_arrays(msg) -> PathArrays:
@@ -143,12 +218,17 @@ def read_bags(paths: list[str | Path]) -> FlightLog:
         if not path.exists():
             raise BagError(path, "no such bag")
         count = 0
-        truth_t, truth_s, truth_p, truth_q = [], [], [], []
+        poses: dict[str, tuple[list, list, list, list]] = {t: ([], [], [], []) for t in FLOWN_SOURCES}
+        segments: dict[float, Segment] = {}
         open_legs: dict[tuple[str, str, int], LegRecord] = {}
         current: LegRecord | None = None
         try:
             with AnyReader([path], default_typestore=store) as reader:
-                wanted = {PLAN_STATUS, PLAN_GUESS, PLAN_RESULT, TRUTH, MISSION, MOTION_RESULT}
+                wanted = {PLAN_STATUS, PLAN_GUESS, PLAN_RESULT, MISSION, MOTION_RESULT, CTL_SEGMENT}
+                present = {c.topic for c in reader.connections if c.msgcount}
+                source = next((t for t in FLOWN_SOURCES if t in present), None)
+                if source is not None:
+                    wanted.add(source)
                 conns = [c for c in reader.connections if c.topic in wanted]
                 for c in reader.connections:
                     log.topic_counts[c.topic] = log.topic_counts.get(c.topic, 0) + c.msgcount
@@ -191,19 +271,37 @@ def read_bags(paths: list[str | Path]) -> FlightLog:
                         log.guesses[f"{key}|{_goal_key(msg.header)}"] = arr
                     elif conn.topic == PLAN_RESULT:
                         log.results[f"{key}|{_goal_key(msg.header)}"] = _trajectory_arrays(msg)
-                    elif conn.topic == TRUTH:
-                        p, q = msg.pose.position, msg.pose.orientation
-                        truth_t.append(t)
-                        truth_s.append(_stamp(msg.header))
-                        truth_p.append([p.x, p.y, p.z])
-                        truth_q.append([q.x, q.y, q.z, q.w])
+                        if msg.points:
+                            log.result_segments[f"{key}|{_goal_key(msg.header)}"] = _segment(msg)
+                    elif conn.topic == MOTION_RESULT:
+                        vals = _values(msg)
+                        gid = str(vals.get("goal_id", ""))
+                        log.motions[f"{key}|{gid}"] = MotionRecord(t, key, gid, int(vals.get("response", 0)),
+                                                                   msg.message, vals)
+                    elif conn.topic == CTL_SEGMENT:
+                        if msg.points:
+                            segments[_stamp(msg.header)] = _segment(msg)
+                    elif conn.topic in FLOWN_SOURCES:
+                        stamp, p, q = _pose_of(conn.topic, msg)
+                        arrays = poses[conn.topic]
+                        arrays[0].append(t)
+                        arrays[1].append(stamp)
+                        arrays[2].append(p)
+                        arrays[3].append(q)
         except BagError:
             raise
         except Exception as exc:  # noqa: BLE001 - any reader failure becomes a clear, file-named error
             raise BagError(path, f"corrupt or truncated bag: {type(exc).__name__}: {exc}", count) from None
         log.bags.append(str(path))
-        if truth_t:
-            log.truth[str(path)] = PathArrays(np.array(truth_t), np.array(truth_p), np.array(truth_q), np.array(truth_s))
+        for topic in FLOWN_SOURCES:
+            log_t, stamps, pos, quat = poses[topic]
+            if log_t:
+                order = np.argsort(stamps, kind="stable")
+                st = np.array(stamps)[order]
+                log.flown[str(path)] = PathArrays(st, np.array(pos)[order], np.array(quat)[order], st)
+                log.flown_source[str(path)] = topic
+                break
+        log.control_segments[str(path)] = sorted(segments.items())
     return log
 
 

@@ -6,65 +6,88 @@ import base64
 import html
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from choreographer_sim.analysis import figures
-from choreographer_sim.analysis.flightlog import FlightLog, PathArrays, read_bags
+from choreographer_sim.analysis.flightlog import FlightLog, LegRecord, MotionRecord, PathArrays, read_bags
 from choreographer_sim.analysis.tables import CATEGORIES, mean_ci, pairs, table_one, write_table
 
 
-def _slice(arr: PathArrays, t0: float, t1: float) -> PathArrays:
-    """The samples recorded between bag times t0 and t1, timed by their (simulation) header stamps."""
-    m = (arr.t >= t0) & (arr.t <= t1)
-    t = arr.stamp[m] if arr.stamp is not None else arr.t[m]
-    return PathArrays(t, arr.position[m], arr.orientation[m])
+@dataclass
+class LegFlight:
+    """One leg's flight in one time base (sim-time header stamps): the flown path and the reference the
+    controller tracked at the same instants; ``t`` is seconds from the start of the control segment."""
+
+    t: np.ndarray
+    flown: PathArrays
+    reference_position: np.ndarray
+    reference_orientation: np.ndarray
+    source: str
+    window: tuple[float, float]  # sim-time stamps, s
 
 
-def _first_departure(arr: PathArrays, fraction: float = 0.02) -> float | None:
-    """Time at which a path first leaves its start by ``fraction`` of its largest excursion."""
-    if arr.position.shape[0] < 2:
+def leg_motion(log: FlightLog, leg: LegRecord) -> MotionRecord | None:
+    """The motion result of a leg: by the goal id its leg_end event names, else the last one received
+    (log time) inside the leg's mission events."""
+    gid = leg.values.get("motion_goal_id")
+    if gid:
+        return log.motions.get(f"{leg.bag}|{gid}")
+    inside = [m for m in log.motions.values()
+              if m.bag == leg.bag and leg.start_s <= m.time_s <= (leg.end_s if math.isfinite(leg.end_s) else math.inf)]
+    return inside[-1] if inside else None
+
+
+def leg_flight(log: FlightLog, leg: LegRecord) -> LegFlight | None:
+    """The flown path of a leg and its reference, from the leg's own control window (None: nothing flown)."""
+    motion = leg_motion(log, leg)
+    flown = log.flown.get(leg.bag)
+    if motion is None or flown is None:
         return None
-    d = np.linalg.norm(arr.position - arr.position[0], axis=1)
-    if d.max() < 1e-6:
+    t0, t1 = motion.control_window
+    if not (math.isfinite(t0) and math.isfinite(t1)) or t1 < t0:
         return None
-    return float(arr.t[np.argmax(d > fraction * d.max())])
-
-
-def align_flown(flown: PathArrays, planned: PathArrays) -> PathArrays:
-    """The flown path on the plan's clock: the robot hovers while the plan is computed, so both are
-    aligned at the moment each first departs from the start."""
-    tf, tp = _first_departure(flown), _first_departure(planned)
-    if tf is None or tp is None:
-        return flown
-    shift = tf - tp
-    keep = flown.t >= shift + planned.t[0] - 1.0
-    return PathArrays(flown.t[keep] - shift, flown.position[keep], flown.orientation[keep])
+    segments = [(s, seg) for s, seg in log.control_segments.get(leg.bag, []) if t0 - 1e-6 <= s <= t1]
+    if not segments:  # no controller segment in the bag: the plan's, started at the control start
+        seg = log.result_segments.get(f"{leg.bag}|{motion.values.get('plan_goal_id', '')}")
+        if seg is None:
+            return None
+        segments = [(t0, seg)]
+    m = (flown.t >= t0 - 1e-9) & (flown.t <= t1 + 1e-9)
+    if not np.any(m):
+        return None
+    stamps = flown.t[m]
+    ref_p = np.zeros((stamps.size, 3))
+    ref_q = np.zeros((stamps.size, 4))
+    starts = np.array([s for s, _ in segments])
+    active = np.clip(np.searchsorted(starts, stamps, side="right") - 1, 0, len(segments) - 1)
+    for i, (start, seg) in enumerate(segments):
+        sel = active == i
+        if np.any(sel):
+            ref_p[sel], ref_q[sel], _, _ = seg.sample_many(stamps[sel] - start)
+    t = stamps - t0
+    return LegFlight(t, PathArrays(t, flown.position[m], flown.orientation[m], stamps), ref_p, ref_q,
+                     log.flown_source.get(leg.bag, ""), (t0, t1))
 
 
 def tracking(log: FlightLog) -> list[dict]:
-    """Per flown leg: position/attitude error of the flown (truth) path against the planned segment."""
+    """Per leg: the flown path against the reference at the same instants (sim time), over the leg's flight."""
     rows = []
-    by_goal = {}
-    for p in log.labelled_plans():
-        by_goal.setdefault((p.bag, p.trajectory, p.mode, p.leg), p)
     for leg in log.legs:
-        truth = log.truth.get(leg.bag)
-        plan = by_goal.get((leg.bag, leg.trajectory, leg.mode, leg.leg))
-        seg = log.results.get(f"{leg.bag}|{plan.goal_id}") if plan else None
         row = {"trajectory": leg.trajectory, "category": leg.category, "mode": leg.mode, "leg": leg.leg,
                "motion_response": leg.motion_response, "aborted": leg.aborted, "reason": leg.reason,
-               "position_error_max_m": math.nan, "position_error_rms_m": math.nan, "attitude_error_max_rad": math.nan}
-        if truth is not None and seg is not None and seg.position.shape[0] and math.isfinite(leg.end_s):
-            flown = _slice(truth, leg.start_s, leg.end_s)
-            if flown.position.shape[0]:
-                d = np.linalg.norm(flown.position[:, None, :] - seg.position[None, :, :], axis=2)
-                nearest = np.argmin(d, axis=1)
-                err = d[np.arange(len(nearest)), nearest]
-                dots = np.abs(np.sum(flown.orientation * seg.orientation[nearest], axis=1))
-                row.update(position_error_max_m=float(err.max()), position_error_rms_m=float(np.sqrt(np.mean(err**2))),
-                           attitude_error_max_rad=float(np.max(2 * np.arccos(np.clip(dots, 0, 1)))))
+               "position_error_max_m": math.nan, "position_error_rms_m": math.nan, "attitude_error_max_rad": math.nan,
+               "samples": 0, "flown_source": "", "flight_s": math.nan}
+        flight = leg_flight(log, leg)
+        if flight is not None:
+            err = np.linalg.norm(flight.flown.position - flight.reference_position, axis=1)
+            dots = np.abs(np.sum(flight.flown.orientation * flight.reference_orientation, axis=1))
+            row.update(position_error_max_m=float(err.max()), position_error_rms_m=float(np.sqrt(np.mean(err ** 2))),
+                       attitude_error_max_rad=float(np.max(2 * np.arccos(np.clip(dots, 0, 1)))),
+                       samples=int(err.size), flown_source=flight.source,
+                       flight_s=float(flight.window[1] - flight.window[0]))
         rows.append(row)
     return rows
 
@@ -105,10 +128,9 @@ def analyze(bags: list[str | Path], out_dir: str | Path) -> dict:
                 curves["optimal"] = seg
             flown_leg = next((lg for lg in log.legs if (lg.bag, lg.trajectory, lg.mode, lg.leg) ==
                               (best.bag, traj, best.mode, leg)), None)
-            truth = log.truth.get(best.bag)
-            if flown_leg is not None and truth is not None and math.isfinite(flown_leg.end_s):
-                flown = _slice(truth, flown_leg.start_s, flown_leg.end_s)
-                curves["flown"] = align_flown(flown, curves["optimal"]) if "optimal" in curves else flown
+            flight = leg_flight(log, flown_leg) if flown_leg is not None else None
+            if flight is not None:
+                curves["flown"] = flight.flown  # on the segment's clock: t = 0 when the controller started it
         if curves:
             safe = f"{traj}_leg{leg}".replace("/", "_").replace(" ", "_")
             traj_figs.append(figures.trajectory_figure(f"{traj} leg {leg}", curves, traj_dir / f"{safe}.png"))
@@ -124,6 +146,7 @@ def analyze(bags: list[str | Path], out_dir: str | Path) -> dict:
         "table1": {f"{c}|{m}": vars(cell) for (c, m), cell in cells.items()},
         "paired_reduction": {},
         "topic_counts": log.topic_counts,
+        "flown_source": log.flown_source,
     }
     for cat in CATEGORIES:
         rows = paired.get(cat, [])

@@ -1,6 +1,7 @@
 """The scripted session end to end through real rclpy nodes (loopback DDS), its bag, and the analysis."""
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -78,6 +79,22 @@ def test_analysis_of_the_session_bag(flown, tmp_path):
     # S1 warm leg 0 is aborted by the injected loss: its plan may or may not have finished first
     assert int(rows[("Trans+RotOnly", "cold")]["n"]) == 2 and int(rows[("Trans+RotOnly", "warm")]["n"]) <= 1
     assert report["aborted_legs"] == 2
+    # tracking from each leg's own control window (sim time): every leg the choreographer reports SUCCESS
+    # tracked within the nominal flight mode's tolerance_pos, and the error agrees with the one the
+    # choreographer measured on the control feedback (estimate vs reference; no localization noise here)
+    from choreographer_sim.analysis.flightlog import read_bags
+    from choreographer_sim.analysis.report import leg_motion
+    from choreographer_sim.codes import flight_modes
+
+    tol = flight_modes("iss")["nominal"].tolerance_pos
+    log = read_bags([summary.bag])
+    track = json.loads((tmp_path / "report" / "tracking.json").read_text())
+    good = [(row, leg) for row, leg in zip(track, log.legs) if row["motion_response"] == 1 and not row["aborted"]]
+    assert len(good) >= 5 and all(row["flown_source"] == "/loc/truth/pose" for row, _ in good)
+    for row, leg in good:
+        assert row["samples"] > 10 and 0 <= row["position_error_max_m"] <= tol, row
+        reported = float(leg_motion(log, leg).values["max_error_position"])
+        assert abs(row["position_error_max_m"] - reported) < 0.005, (row, reported)
     counts = report["topic_counts"]
     for topic in ("/loc/truth/pose", "/gnc/ekf", "/mob/motion/result", "/mission/event", "/rosout"):
         assert counts.get(topic, 0) > 0, topic
