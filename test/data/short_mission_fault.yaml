@@ -2,7 +2,8 @@
 # abort, fallback, continue.
 name: short_fault
 environment: iss
-dock: {position: [10.5, -9.25, 4.5], orientation: [0, 0, 0, 1]}
+dock: {position: [9.816, -9.806, 4.293], orientation: [0, 0, 0, 1]}   # Astrobee's JPM berth 1
+undock: {position: [10.5, -9.25, 4.5], orientation: [0, 0, 0, 1]}     # the undock: exempt from zone validation
 home: {position: [10.9, -7.5, 4.9], orientation: [0, 0, 0, 1]}
 modes: {cold: cold, warm: nn}
 defaults: {time_step_s: 1.0, max_iterations: 12}

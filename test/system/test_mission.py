@@ -60,6 +60,8 @@ def test_short_session_flies_aborts_and_continues(flown):
     assert len(aborted) == 2 and "localization" in aborted[0].reason and aborted[0].mode == "warm"
     assert any("ABORTED" in line and "recovery to HOME" in line for line in lines)
     assert lines[-1].startswith("mission short_fault:")
+    # the dock lies 0.22 m from JEM keep-out 3: the undock flies as Astrobee's dock action does, unvalidated
+    assert any(line.strip().startswith("undock: 1 ") for line in lines), lines[:3]
     assert any("cold leg 1/2" in line and "QP it" in line for line in lines)  # progress with plan figures
 
 
