@@ -16,6 +16,7 @@ from ros_helpers import hard_timeout
 from choreographer_sim.codes import MotionResponse, flight_modes
 from choreographer_sim.validation import check_segment
 from choreographer_sim.zones import default_zones
+from planner_scp.core.errors import ProblemError
 from planner_scp.core.problem import Box
 from planner_scp.core.segment import Segment
 from planner_scp.files.resources import config_dir
@@ -112,7 +113,10 @@ def test_a_plan_the_planner_returns_always_passes_the_validator():
         tried += 1
         try:
             problem = build_problem(_request(a, b), SETTINGS, ZONES)
-        except Exception:  # noqa: BLE001 - an end that breaks the zones is refused: try another
+        except ProblemError as exc:  # an end that breaks the zones is refused: try another
+            assert "breaks the zones" in str(exc) or "keep-in" in str(exc), exc
+            problem = None
+        if problem is None:
             continue
         result = plan(problem, SETTINGS.gusto_config(), "cold")
         if not result.solved:
