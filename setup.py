@@ -46,7 +46,7 @@ setup(
         # it the planner plans cold, geometric and auto (torch 2.13.0 CPU: an unpinned torch pulls a CUDA build)
         "learning": ["torch==2.13.0"],
         "ros": [
-            "ros-rclpy", "ros-rmw-fastrtps-cpp", "ros-std-msgs", "ros-std-srvs", "ros-geometry-msgs",
+            "ros-rclpy", "ros-rmw-fastrtps-cpp", "ros-std-msgs", "ros-geometry-msgs",
             "ros-nav-msgs", "ros-trajectory-msgs", "ros-visualization-msgs", "ros-diagnostic-msgs",
         ],
         "peer": ["casadi>=3.6"],
