@@ -7,6 +7,10 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.colcon
+
 ROOT = Path(__file__).resolve().parents[2]
 LOCAL = {"planner_scp", "choreographer_sim"}
 #: import name -> rosdep key (ROS packages are their own key)
