@@ -5,7 +5,7 @@ For each seeded problem (learning sampler, ISS, TransOnly / Trans+RotOnly / Obs_
 * **in-process**: ``gusto.plan`` on the exact problem the node builds (``node_logic.build_problem``
   from the same request, settings and zones), wall time around the call;
 * **node**: the ``planner_scp`` node in its own process (``python -m planner_scp.ros.node``, loopback
-  DDS, private domain), the obstacle sent as a ``mob/mapper/zones`` keep-out, the request
+  DDS, private domain), the obstacle sent as a ``mob/mapper/zones`` virtual obstacle, the request
   published as a ``nav_msgs/Path``; latency = goal published -> both the result segment and the
   status received by this process.
 
@@ -211,9 +211,9 @@ def main(argv: list[str] | None = None) -> int:
                 p = sample.problem
                 poses = [(p.start.position.tolist(), p.start.orientation.tolist()),
                          (p.goal.position.tolist(), p.goal.orientation.tolist())]
-                zones = Zones(keep_out=tuple(p.obstacles))
-                client.pub_zones.publish(rc.zones_to_markers([p.environment.keep_in], list(p.obstacles),
-                                                             rc.ns_to_stamp(time.time_ns())))
+                zones = Zones(keep_in=(p.environment.keep_in,), obstacles=tuple(p.obstacles))
+                client.pub_zones.publish(rc.zones_to_markers([p.environment.keep_in], [], rc.ns_to_stamp(time.time_ns()),
+                                                             obstacles=list(p.obstacles)))
                 time.sleep(0.3)  # zones and goal travel on different topics: let the zones land first
                 req = rc.path_to_request(rc.make_path(poses, rc.ns_to_stamp(1), "world"))
                 problem = build_problem(req, settings, zones)
