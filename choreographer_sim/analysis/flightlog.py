@@ -71,13 +71,19 @@ def _stamp(header) -> float:
 
 
 @dataclass
-class PlanRecord:
+class StatusRecord:
+    """One result (a DiagnosticStatus): log time, bag, goal id, response code, message, key/values."""
+
     time_s: float
     bag: str
     goal_id: str
     response: int
     message: str
     values: dict[str, object]
+
+
+@dataclass
+class PlanRecord(StatusRecord):
     trajectory: str = ""
     category: str = ""
     mode: str = ""
@@ -113,15 +119,8 @@ def stamp_seconds(text: object) -> float:
 
 
 @dataclass
-class MotionRecord:
-    """One ``/mob/motion/result``: log time, goal id, response, message, values."""
-
-    time_s: float
-    bag: str
-    goal_id: str
-    response: int
-    message: str
-    values: dict[str, object]
+class MotionRecord(StatusRecord):
+    """One ``/mob/motion/result``."""
 
     @property
     def control_window(self) -> tuple[float, float]:

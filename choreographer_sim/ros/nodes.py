@@ -94,64 +94,69 @@ def spin_node(prog: str, make: Callable[[Any], Any], ros_args: Sequence[str], pa
     return 0
 
 
+def _main(prog: str, doc: str, make: Callable[[Any, argparse.Namespace], Any], argv: Sequence[str] | None,
+          options: Callable[[argparse.ArgumentParser], None] | None = None) -> int:
+    """Parse our options (before ``--ros-args``), then :func:`spin_node` the node ``make(context, args)``."""
+    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(prog=prog, description=doc)
+    if options is not None:
+        options(parser)
+    args = parser.parse_args(ours)
+    return spin_node(prog, lambda context: make(context, args), ros_args)
+
+
+def _choreographer(context: Any, args: argparse.Namespace) -> Any:
+    from choreographer_sim.ros.choreographer import ChoreographerNode
+    from choreographer_sim.ros.control import RemoteControl
+
+    node = ChoreographerNode(None, context=context)
+    node.control = RemoteControl(node)
+    return node
+
+
+def _simulator(context: Any, args: argparse.Namespace) -> Any:
+    from choreographer_sim.ros.control import ControlServer
+    from choreographer_sim.ros.sim_node import SimulatorNode
+
+    node = SimulatorNode(context=context)
+    node.control_server = ControlServer(node)
+    return node
+
+
+def _trapezoidal(context: Any, args: argparse.Namespace) -> Any:
+    from choreographer_sim.ros.trapezoidal_node import TrapezoidalPlannerNode
+
+    return TrapezoidalPlannerNode(context=context)
+
+
+def _recorder(context: Any, args: argparse.Namespace) -> Any:
+    from choreographer_sim.ros.recorder import RecorderNode
+
+    node = RecorderNode(args.bag_dir, args.run_id, context=context)
+    print(f"recorder: bag {node.bag_path}", flush=True)
+    return node
+
+
+def _recorder_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bag-dir", default="bags", help="where the bag directory goes (default: bags/)")
+    p.add_argument("--run-id", default="", help="bag name (default: run_<UTC time>_<random>)")
+
+
 def choreographer_main(argv: Sequence[str] | None = None) -> int:
     """``choreographer``: Astrobee's choreographer, flying through ``gnc/control/*``."""
-    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
-    argparse.ArgumentParser(prog="choreographer", description=choreographer_main.__doc__).parse_args(ours)
-
-    def make(context: Any) -> Any:
-        from choreographer_sim.ros.choreographer import ChoreographerNode
-        from choreographer_sim.ros.control import RemoteControl
-
-        node = ChoreographerNode(None, context=context)
-        node.control = RemoteControl(node)
-        return node
-
-    return spin_node("choreographer", make, ros_args)
+    return _main("choreographer", choreographer_main.__doc__, _choreographer, argv)
 
 
 def simulator_main(argv: Sequence[str] | None = None) -> int:
     """``simulator``: the 6-DOF simulator, serving ``gnc/control/*`` and publishing loc/*, gnc/*, /clock."""
-    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
-    argparse.ArgumentParser(prog="simulator", description=simulator_main.__doc__).parse_args(ours)
-
-    def make(context: Any) -> Any:
-        from choreographer_sim.ros.control import ControlServer
-        from choreographer_sim.ros.sim_node import SimulatorNode
-
-        node = SimulatorNode(context=context)
-        node.control_server = ControlServer(node)
-        return node
-
-    return spin_node("simulator", make, ros_args)
+    return _main("simulator", simulator_main.__doc__, _simulator, argv)
 
 
 def trapezoidal_main(argv: Sequence[str] | None = None) -> int:
     """``planner_trapezoidal``: Astrobee's trapezoidal planner, registered as ``trapezoidal``."""
-    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
-    argparse.ArgumentParser(prog="planner_trapezoidal", description=trapezoidal_main.__doc__).parse_args(ours)
-
-    def make(context: Any) -> Any:
-        from choreographer_sim.ros.trapezoidal_node import TrapezoidalPlannerNode
-
-        return TrapezoidalPlannerNode(context=context)
-
-    return spin_node("planner_trapezoidal", make, ros_args)
+    return _main("planner_trapezoidal", trapezoidal_main.__doc__, _trapezoidal, argv)
 
 
 def recorder_main(argv: Sequence[str] | None = None) -> int:
     """``recorder``: every topic of the graph into one rosbag2/MCAP bag, ``<bag-dir>/<run-id>/``."""
-    ours, ros_args = _split(sys.argv[1:] if argv is None else argv)
-    p = argparse.ArgumentParser(prog="recorder", description=recorder_main.__doc__)
-    p.add_argument("--bag-dir", default="bags", help="where the bag directory goes (default: bags/)")
-    p.add_argument("--run-id", default="", help="bag name (default: run_<UTC time>_<random>)")
-    args = p.parse_args(ours)
-
-    def make(context: Any) -> Any:
-        from choreographer_sim.ros.recorder import RecorderNode
-
-        node = RecorderNode(args.bag_dir, args.run_id, context=context)
-        print(f"recorder: bag {node.bag_path}", flush=True)
-        return node
-
-    return spin_node("recorder", make, ros_args)
+    return _main("recorder", recorder_main.__doc__, _recorder, argv, _recorder_options)
