@@ -56,7 +56,7 @@ simulator:
     lost_drift_rate: 0.01
     seed: 0
     publish_clock: true
-    clock_rate_hz: 62.5           # /clock rate, Hz of sim time
+    clock_rate_hz: 10.0           # /clock rate, Hz of sim time (every message reaches the bag)
 
 planner_trapezoidal:
   ros__parameters:

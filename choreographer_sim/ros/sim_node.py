@@ -44,6 +44,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -67,7 +68,7 @@ from planner_scp.ros import convert as rc
 from planner_scp.ros.qos import LATCHED
 
 TICK_PERIOD_S = 0.01
-TELEMETRY = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+TELEMETRY = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                        history=HistoryPolicy.KEEP_LAST)
 MAX_STEPS_PER_TICK = 200
 #: Parameters that take effect at run time (fault injection, speed-up); the others are read at start-up.
@@ -112,7 +113,7 @@ _PARAMS: dict[str, tuple[Any, str]] = {
     "lost_drift_rate": (0.01, "estimate drift while lost, m/s"),
     "seed": (0, "random seed"),
     "publish_clock": (True, "publish sim time on /clock"),
-    "clock_rate_hz": (62.5, "/clock publication rate, Hz of sim time (each message the sim time of one step)"),
+    "clock_rate_hz": (10.0, "/clock publication rate, Hz of sim time (each message the sim time of one step)"),
 }
 
 
@@ -173,7 +174,9 @@ class SimulatorNode(Node):
         self._pub_cmd = self.create_publisher(WrenchStamped, "gnc/ctl/command", TELEMETRY)
         self._pub_segment = self.create_publisher(MultiDOFJointTrajectory, "gnc/ctl/segment", LATCHED)
         self._pub_clock = self.create_publisher(Clock, "/clock", TELEMETRY) if self._publish_clock else None
-        self.create_timer(TICK_PERIOD_S, self._tick)
+        # the step timer in a group of its own: faster than real time it is always due, and in the node's
+        # default (mutually exclusive) group it would starve the parameter services and subscriptions
+        self.create_timer(TICK_PERIOD_S, self._tick, callback_group=MutuallyExclusiveCallbackGroup())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 

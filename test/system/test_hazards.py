@@ -42,7 +42,7 @@ def _fly_with_hazard(system: SimSystem, goal: np.ndarray, hazard: np.ndarray, sa
             samples.append(system.simulator.truth()[0:3].copy())
 
 
-def test_a_hazard_is_ignored_stops_the_motion_or_is_replanned_around():
+def test_a_hazard_is_ignored_stops_the_motion_or_is_replanned_around(tmp_path):
     chor = {"enable_collision_checking": False, "replanning_wait": 0.2, "hazard_size": 0.1}
     with (hard_timeout(150), reserve_domain_id() as lease,
           SimSystem(domain_id=lease.domain_id, record=False, planner_params={"num_knots": 25, "initial_guess": "cold"},
@@ -76,3 +76,12 @@ def test_a_hazard_is_ignored_stops_the_motion_or_is_replanned_around():
         assert dist.size > 10 and float(dist.min()) > 0.26, float(dist.min())  # the robot sphere never touched it
         # the hazard lived as long as the motion: the zones the planner sees are back to the static ones
         wait_for(lambda: not system.planner.zones.obstacles, 5, "the hazard to leave mob/mapper/zones")
+        assert len(system.planner.zones.keep_in) == 26  # Astrobee's ISS zones, the default of both
+        # zones replaced at run time: the choreographer republishes them and the planner takes them
+        zone_file = tmp_path / "jem.yaml"
+        zone_file.write_text("keepin: [{name: jem_main, min: [9.8595, -9.2365, 3.7831], max: [11.995, -2.7532, 5.918]}]\n"
+                             "keepout: [{name: rack, min: [11.5, -6.0, 4.0], max: [11.9, -5.5, 4.5]}]\n")
+        ok = system.choreographer.set_parameters(to_parameters({"zones_file": str(zone_file)}))
+        assert all(r.successful for r in ok)
+        wait_for(lambda: len(system.planner.zones.keep_in) == 1 and system.planner.zones.keep_out_names == ("rack",),
+                 5, "the planner to receive the new zones")

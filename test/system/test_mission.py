@@ -97,6 +97,15 @@ def test_analysis_of_the_session_bag(flown, tmp_path):
         assert row["samples"] > 10 and 0 <= row["position_error_max_m"] <= tol, row
         reported = float(leg_motion(log, leg).values["max_error_position"])
         assert abs(row["position_error_max_m"] - reported) < 0.005, (row, reported)
+    # /clock at the rate the simulator publishes it (clock_rate_hz, 10 Hz of sim time): no tick missing
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with AnyReader([Path(summary.bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        conns = [c for c in reader.connections if c.topic == "/clock"]
+        clock = np.array([(m := reader.deserialize(raw, c.msgtype)).clock.sec + 1e-9 * m.clock.nanosec
+                          for c, _, raw in reader.messages(connections=conns)])
+    assert clock.size > 100 and np.all(np.diff(clock) > 0) and np.max(np.diff(clock)) < 0.15, np.max(np.diff(clock))
     counts = report["topic_counts"]
     for topic in ("/loc/truth/pose", "/gnc/ekf", "/mob/motion/result", "/mission/event", "/rosout"):
         assert counts.get(topic, 0) > 0, topic
