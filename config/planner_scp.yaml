@@ -15,8 +15,10 @@ planner_scp:
     convergence_tolerance: 0.001    # accepted SCP step (scaled max-norm) that counts as converged
     dual_warm_start: true           # first QP: OSQP multipliers estimated from the initial guess (false: zero, as flown)
     dual_restart: true              # after an accepted SCP step: multipliers re-estimated for the new linearisation
-    equality_start: true            # first QP starts ADMM from the guess's equality-constrained Newton point (needs dual_warm_start)
-    equality_start_max_knots: 200   # equality_start applies where N is at most this
+    equality_start: true            # first QP: the guess's Newton point (the QP solved by dual active-set steps) is a start candidate (needs dual_warm_start)
+    equality_start_max_knots: 2000  # equality_start applies where N is at most this
+    newton_restart: true            # after an accepted SCP step: the new QP's Newton point is a restart candidate
+    lazy_trust_region: true         # leave the trust-region rows out of the QP until a solution leaves the trust region
     # discretisation and horizon
     num_knots: 100                  # N, the number of time intervals; 0 = ceil(horizon / time_step_s)
     time_step_s: 0.2                # time step used when num_knots is 0, s

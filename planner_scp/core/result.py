@@ -41,6 +41,7 @@ class IterationRecord:
     qp_iterations: int
     qp_status: str
     qp_time_s: float
+    qp_start: str = ""  # where ADMM began this QP: guess | equality (first QP); kept | estimate | newton
 
 
 @dataclass

@@ -125,9 +125,14 @@ SECTIONS: tuple[tuple[str, tuple[ParamSpec, ...]], ...] = (
         solver_param("dual_restart", "bool",
                   "after an accepted SCP step: multipliers re-estimated for the new linearisation"),
         solver_param("equality_start", "bool",
-                  "first QP starts ADMM from the guess's equality-constrained Newton point (needs dual_warm_start)"),
+                  "first QP: the guess's Newton point (the QP solved by dual active-set steps) is a start "
+                  "candidate (needs dual_warm_start)"),
         solver_param("equality_start_max_knots", "int", "equality_start applies where N is at most this",
                   _int_in(0, 1_000_000)),
+        solver_param("newton_restart", "bool",
+                  "after an accepted SCP step: the new QP's Newton point is a restart candidate"),
+        solver_param("lazy_trust_region", "bool",
+                  "leave the trust-region rows out of the QP until a solution leaves the trust region"),
     )),
     ("discretisation and horizon", (
         ParamSpec("num_knots", 100, "int", "N, the number of time intervals; 0 = ceil(horizon / time_step_s)",

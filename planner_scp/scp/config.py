@@ -51,6 +51,7 @@ class ScpSettings:
     cost_tolerance: float = 1e-4  # ...or relative cost change between accepted iterates, with the
     dynamics_tolerance: float = 1e-3  # summed true-dynamics defect (scaled) below this
     trust_region_tolerance: float = 0.01  # relative slack of the trust-region test for inexact QP solutions
+    lazy_trust_region: bool = True  # leave the trust-region rows out until a solution leaves the region
     scale_variables: bool = True  # solve the QP in scaled, start-relative coordinates
     time_limit_s: float = 0.0  # wall-clock budget for the whole plan (0: none)
     check_feasibility: bool = True
@@ -96,12 +97,13 @@ class OsqpSettings:
 
 @dataclass(frozen=True)
 class WarmStartSettings:
-    """Where ADMM starts the first QP, and the multipliers after an accepted step (see scp.gusto)."""
+    """Where ADMM starts each QP: the candidates offered (the residual picks among them; see scp.gusto)."""
 
     dual_warm_start: bool = True  # first QP: multipliers estimated from the guess (qp.duals), else zero
     dual_restart: bool = True  # after an accepted step: multipliers re-estimated for the new linearisation
-    equality_start: bool = True  # first QP: ADMM from the guess's equality-constrained Newton point
-    equality_start_max_knots: int = 200  # ...where N <= this (beyond it the start stops paying: docs/solver.md)
+    equality_start: bool = True  # first QP: the guess's Newton point is a start candidate (qp.newton_start)
+    equality_start_max_knots: int = 2000  # ...where N <= this
+    newton_restart: bool = True  # after an accepted step: the new QP's Newton point is a restart candidate
 
     def __post_init__(self) -> None:
         _check(self, {"equality_start_max_knots": self.equality_start_max_knots >= 0})

@@ -35,17 +35,24 @@ zero and ``rho`` is the dynamics model error, the quantity the flight code measu
 map is evaluated once per candidate (for ``rho``); its Jacobians only when an accepted candidate
 becomes the next reference (not for rejected or final candidates).
 
-The first QP is warm-started with the guess and, by default (``dual_warm_start``), with the
-multipliers that make the guess closest to stationary (:mod:`planner_scp.scp.qp.duals`), or, with
-``equality_start`` (the default up to ``equality_start_max_knots`` knots), from the guess's
-equality-constrained Newton point (:mod:`planner_scp.scp.qp.equality_start`: the least-effort
-trajectory that obeys the guess's linearised dynamics, with its KKT multipliers), for every guess
-alike (from warm starts only it would credit the guess with what the ADMM start does). Beyond
-``equality_start_max_knots`` the start stops paying (docs/benchmarks.md), so there the multipliers
-are estimated instead; after an accepted step (``dual_restart``) the new QP restarts from the last
-solution with its multipliers re-estimated for the new linearisation, not the previous QP's (after a
-rejection only bounds and costs change and OSQP keeps its iterate). The flight code started the first
-QP from zero duals and kept OSQP's iterate across linearisations (both flags off).
+Where ADMM starts each QP is chosen among candidates by how far each is from the QP's KKT conditions
+in OSQP's own terms (:mod:`planner_scp.scp.qp.residual`), so a better guess never starts the solver
+worse. The first QP: the guess with the multipliers that make it closest to stationary
+(:mod:`planner_scp.scp.qp.duals`; ``dual_warm_start``) or, with ``equality_start``, the QP's Newton
+point from the guess (:mod:`planner_scp.scp.qp.newton_start`: its solution by dual active-set steps).
+After an accepted step: OSQP's own iterate, the last solution with multipliers re-estimated for the
+new linearisation (``dual_restart``) or, with ``newton_restart``, the new QP's Newton point from the
+last solution and its multipliers. Where the Newton point is the QP's solution ADMM stops at its first
+termination check. Every guess gets the same candidates. After a rejection only bounds and costs
+change and OSQP keeps its iterate. The flight code started the first QP from zero duals and kept
+OSQP's iterate across linearisations (``dual_warm_start``, ``dual_restart``, ``equality_start`` and
+``newton_restart`` off).
+
+With ``lazy_trust_region`` the subproblem leaves its trust-region rows out until a solution leaves the
+trust region: a convex QP whose solution satisfies the rows it was solved without is also the solution
+with them, so the plan is the same, and ADMM's iterations are cheaper without a third of the rows; the
+first solution that leaves the region is solved again with the rows, which stay in for the rest of the
+plan (both solves count).
 """
 
 from __future__ import annotations
@@ -123,6 +130,7 @@ class _LoopState:
     qp_time: float  # wall time inside OSQP so far
     cost_ref: float = math.nan
     x_before: np.ndarray | None = None  # the accepted iterate before x_ref: a 2-cycle returns to it
+    qp_start: str = ""  # where ADMM begins the next QP (subproblem.warm_start_from / update)
     accepted_any: bool = False
     converged: bool = False
     status: PlanStatus = PlanStatus.MAX_ITERATIONS
@@ -153,14 +161,14 @@ def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
     u_ref = guess.u.copy()
     delta, omega = cfg.trust_region_init, cfg.penalty_init
     lin = linearize(problem, x_ref, u_ref)
-    qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables)
+    qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables,
+                          trust_rows=not cfg.lazy_trust_region)
     equality = cfg.equality_start and problem.num_knots <= cfg.equality_start_max_knots
-    used = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
-    res.first_qp_start = "equality" if used else "guess"
+    res.first_qp_start = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
     qp_time = qp.take_osqp_time()
     g_ref, _ = _keepout_violation(problem, x_ref[:, R])
     state = _LoopState(x_ref=x_ref, u_ref=u_ref, lin=lin, delta=delta, omega=omega, g_ref=g_ref,
-                       eps=(cfg.osqp_eps_abs, cfg.osqp_eps_rel), qp_time=qp_time,
+                       eps=(cfg.osqp_eps_abs, cfg.osqp_eps_rel), qp_time=qp_time, qp_start=res.first_qp_start,
                        message=f"no convergence within {cfg.max_iterations} SCP iterations")
     return qp, state
 
@@ -173,12 +181,19 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
         if _interrupted(cfg, st, should_stop, t_start, it):
             break
         sol = qp.solve()
+        if not qp.layout.trust_rows and _outside_trust_region(problem, st, sol, xs, cfg):
+            # the subproblem without trust-region rows equals the one with them only where its solution
+            # stays inside the trust region: from here on the rows are in (see GustoConfig.lazy_trust_region)
+            st.qp_time += sol.osqp_time_s
+            res.qp_iterations += sol.iterations
+            qp = _with_trust_rows(problem, cfg, st, sol)
+            sol = qp.solve()
         st.qp_time += sol.osqp_time_s
         res.scp_iterations = it
         res.qp_iterations += sol.iterations
         if _qp_failed(st, sol, it):
             _record(callback, res, it, False, "qp_failed", math.nan, st.delta, st.omega, math.nan, math.nan,
-                    math.nan, sol)
+                    math.nan, sol, st.qp_start)
             break
         cand = _candidate(problem, st, sol, xs)
         accepted = False
@@ -190,7 +205,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                 accepted = True
                 delta_used, omega_used, cost_change = _accept(cfg, st, cand, qp, xs)
                 _record(callback, res, it, True, "accepted", cand.rho, delta_used, omega_used, cand.step,
-                        cand.g_bar, cand.cost, sol)
+                        cand.g_bar, cand.cost, sol, st.qp_start)
                 if _at_optimum(cfg, cand, cost_change, xs) and _passes_check(problem, cfg, st, cand):
                     st.converged = True
                     break
@@ -198,7 +213,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             reason = "accuracy" if cand.psi is not None else "trust_region"
             delta_used, omega_used = _reject(cfg, st, reason)
             _record(callback, res, it, False, reason, cand.rho, delta_used, omega_used, cand.step, cand.g_bar,
-                    cand.cost, sol)
+                    cand.cost, sol, st.qp_start)
         if st.omega > cfg.penalty_max:
             st.status, st.message = PlanStatus.FAILED, (
                 f"penalty weight omega exceeded omega_max = {cfg.penalty_max:g} after "
@@ -206,10 +221,33 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             break
         if accepted:  # the new reference's Jacobians only now: not for rejected or final candidates
             st.lin = linearize(problem, st.x_ref, st.u_ref)
-            qp.update(st.lin, st.delta, st.omega, estimate_duals=cfg.dual_restart)
+            st.qp_start = qp.update(st.lin, st.delta, st.omega, estimate_duals=cfg.dual_restart,
+                                    newton=cfg.newton_restart)
         else:
             qp.update_weights(st.delta, st.omega, st.lin)
+            st.qp_start = "kept"
     return _finish(problem, cfg, st, res, t_start)
+
+
+def _outside_trust_region(problem: PlanProblem, st: _LoopState, sol: QPSolution, xs: np.ndarray,
+                          cfg: GustoConfig) -> bool:
+    """A solution of the subproblem without trust-region rows that leaves the trust region."""
+    if sol.status in (QPStatus.INFEASIBLE, QPStatus.ERROR):
+        return False
+    x = sol.x.copy()
+    x[0] = problem.start.as_vector()
+    return float(np.max(np.abs((x - st.x_ref) / xs))) > st.delta * (1 + cfg.trust_region_tolerance)
+
+
+def _with_trust_rows(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, sol: QPSolution) -> ConvexSubproblem:
+    """The subproblem with its trust-region rows, about the current reference, warm-started from ``sol``."""
+    qp = ConvexSubproblem(problem, st.lin, st.delta, st.omega, cfg.osqp_settings(), cfg.scale_variables,
+                          trust_rows=True)
+    if st.eps != (cfg.osqp_eps_abs, cfg.osqp_eps_rel):
+        qp.set_tolerance(*st.eps)
+    st.qp_start = qp.warm_start_from(sol.x, sol.u, estimate_duals=cfg.dual_warm_start,
+                                     equality_start=cfg.equality_start)
+    return qp
 
 
 def _interrupted(cfg: GustoConfig, st: _LoopState, should_stop, t_start: float, it: int) -> bool:
@@ -375,10 +413,11 @@ def _accuracy_ratio(problem: PlanProblem, lin: Linearization, x: np.ndarray, u: 
 
 
 def _record(callback, res: PlanResult, it: int, accepted: bool, reason: str, rho: float, delta: float, omega: float,
-            step: float, g_bar: float, cost: float, sol) -> None:
+            step: float, g_bar: float, cost: float, sol, qp_start: str) -> None:
     rec = IterationRecord(iteration=it, accepted=accepted, reason=reason, rho=float(rho), trust_region=float(delta),
                           penalty=float(omega), step=float(step), constraint_violation=float(g_bar), cost=float(cost),
-                          qp_iterations=sol.iterations, qp_status=sol.status.name.lower(), qp_time_s=sol.osqp_time_s)
+                          qp_iterations=sol.iterations, qp_status=sol.status.name.lower(), qp_time_s=sol.osqp_time_s,
+                          qp_start=qp_start)
     res.history.append(rec)
     if callback is not None:
         callback(rec)

@@ -93,7 +93,9 @@ def test_settings_snapshot_and_gusto_config():
     assert not flight.dual_warm_start and not flight.dual_restart
     with pytest.raises(ProblemError, match="dual_warm_start must be a bool"):
         PlannerSettings.from_parameters({"dual_warm_start": 1})
-    assert cfg.equality_start and cfg.equality_start_max_knots == 200  # the core's defaults
+    core = GustoConfig()
+    assert cfg.equality_start == core.equality_start and cfg.equality_start_max_knots == core.equality_start_max_knots
+    assert cfg.newton_restart == core.newton_restart and cfg.lazy_trust_region == core.lazy_trust_region
     off = PlannerSettings.from_parameters({"equality_start": False, "equality_start_max_knots": 50}).gusto_config()
     assert not off.equality_start and off.equality_start_max_knots == 50
     with pytest.raises(ProblemError, match="equality_start must be a bool"):

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from planner_scp.core.polytopes import BALL_DIRECTIONS, BALL_INSCRIBED, inscribed_factor
 from planner_scp.guesses.cold import cold_guess
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.linearization import linearize
 from planner_scp.scp.qp.layout import layout_for
-from planner_scp.scp.qp.polytopes import BALL_DIRECTIONS, BALL_INSCRIBED, inscribed_factor
 from planner_scp.scp.qp.subproblem import ConvexSubproblem
 
 

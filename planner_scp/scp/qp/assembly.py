@@ -3,10 +3,11 @@
 
 Constraint rows (``l <= A z <= u``), all in the scaled units of :class:`~planner_scp.core.scaling.Scaling`:
 
-* bounds   identity on x and u: initial state, keep-in box shrunk by the robot radius + 1 cm, terminal
-           position box, zero terminal velocity and rate, planar fixes, per-axis limits;
+* bounds   the initial state, the keep-in box shrunk by the robot radius + 1 cm, zero terminal
+           velocity and rate, a planar robot's fixed components (only variables with a bound of
+           their own get a row: :func:`~planner_scp.scp.qp.layout.bounded_variables`);
 * dynamics ``x_{k+1} = psi_k + Ad_k (x_k - xr_k) + Bd_k (u_k - ur_k)`` (hard);
-* terminal ``||r_N - r_goal|| <= delta`` as the goal polytope (:mod:`~planner_scp.scp.qp.polytopes`)
+* terminal ``||r_N - r_goal|| <= delta`` as the goal polytope (:mod:`~planner_scp.core.polytopes`)
            and the vector part of ``q_goal^* (x) q_N`` (linear in q_N) in the cube inscribed in
            ``||vec|| <= sin(tol/2)``, which bounds ``angle(q_N, q_goal) <= tol`` (no 4-component
            quaternion equality, which linearisation can make infeasible);
@@ -29,13 +30,20 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from planner_scp.core.dynamics import NX, Q, R, V, W
+from planner_scp.core.dynamics import NX, R, V, W
+from planner_scp.core.polytopes import BALL_DIRECTIONS, BALL_INSCRIBED, NORM_DIRECTIONS
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import conjugate, left_matrix
 from planner_scp.core.scaling import Scaling
 from planner_scp.scp.linearization import Linearization
-from planner_scp.scp.qp.layout import AD_PATTERN, BD_PATTERN, NORM_ROWS, QPLayout
-from planner_scp.scp.qp.polytopes import BALL_DIRECTIONS, BALL_INSCRIBED, NORM_DIRECTIONS
+from planner_scp.scp.qp.layout import (
+    AD_PATTERN,
+    BD_PATTERN,
+    NORM_ROWS,
+    PLANAR_FIXED_CONTROLS,
+    PLANAR_FIXED_STATES,
+    QPLayout,
+)
 
 INF = 1e30
 #: distance kept from the keep-in walls beyond the robot radius (relaxed where the start or goal is
@@ -72,13 +80,13 @@ def constant_values(problem: PlanProblem, layout: QPLayout, sc: Scaling) -> QPVa
     vals[blocks["bounds"]] = 1.0
     vals[blocks["dyn_next"]] = 1.0
     vals[blocks["slack"]] = 1.0
-    # trust region coefficients: +1 on x, -1/+1 on the slack
-    n_tr = NX * N
-    tr = vals[blocks["trust"]]
-    tr[:n_tr] = 1.0
-    tr[n_tr:2 * n_tr] = -1.0
-    tr[2 * n_tr:] = 1.0
-    vals[blocks["trust"]] = tr
+    if layout.trust_rows:  # trust region coefficients: +1 on x, -1/+1 on the slack
+        n_tr = NX * N
+        tr = vals[blocks["trust"]]
+        tr[:n_tr] = 1.0
+        tr[n_tr:2 * n_tr] = -1.0
+        tr[2 * n_tr:] = 1.0
+        vals[blocks["trust"]] = tr
     # terminal attitude: |vec(q_goal^* (x) q_N)|_inf <= sin(tol/2)/sqrt(3), the inscribed cube (rotation
     # costs are tiny, so the cube's conservatism costs nothing measurable and keeps OSQP fast)
     Lg = left_matrix(conjugate(pb.goal.orientation))[:3]
@@ -109,39 +117,38 @@ def constant_values(problem: PlanProblem, layout: QPLayout, sc: Scaling) -> QPVa
         hi_all[rows] = b
     slack_rows = layout.slack_rows
     lo_all[slack_rows], hi_all[slack_rows] = 0.0, INF
-    # variable bounds (physical, then scaled)
+    # variable bounds (physical, then scaled), written into the rows of the variables that have one.
+    # No box on the quaternion: |q| = 1 is the dynamics', and a [-1, 1] box lets the linearised
+    # kinematics of a large rotation press a component onto it over a long arc (a degenerate
+    # active set that ADMM and the Newton start both struggle with).
     xlo = np.full((N + 1, NX), -np.inf)
     xhi = np.full((N + 1, NX), np.inf)
     keep = env.keep_in
     ends = np.stack([pb.start.position, pb.goal.position])
     xlo[1:, R] = np.minimum(keep.lo + pb.robot_radius + KEEPIN_MARGIN, ends.min(axis=0))
     xhi[1:, R] = np.maximum(keep.hi - pb.robot_radius - KEEPIN_MARGIN, ends.max(axis=0))
-    xlo[1:, V], xhi[1:, V] = -lim.v_max, lim.v_max
-    xlo[1:, Q], xhi[1:, Q] = -1.0, 1.0
-    xlo[1:, W], xhi[1:, W] = -lim.w_max, lim.w_max
-    box = pb.goal_position_tolerance  # the cube around the ball; the ball rows do the rest
-    xlo[N, R] = np.maximum(xlo[N, R], pb.goal.position - box)
-    xhi[N, R] = np.minimum(xhi[N, R], pb.goal.position + box)
     xlo[N, V], xhi[N, V] = 0.0, 0.0
     xlo[N, W], xhi[N, W] = 0.0, 0.0
-    ulo = np.tile(-np.r_[np.full(3, lim.f_max), np.full(3, lim.m_max)], (N, 1))
-    uhi = -ulo
+    ulo = np.full((N, 6), -np.inf)
+    uhi = np.full((N, 6), np.inf)
     if env.planar:
-        for arr_lo, arr_hi, idx, val in ((xlo, xhi, 2, env.plane_z), (xlo, xhi, 5, 0.0), (xlo, xhi, 6, 0.0),
-                                         (xlo, xhi, 7, 0.0), (xlo, xhi, 10, 0.0), (xlo, xhi, 11, 0.0)):
-            arr_lo[1:, idx] = val
-            arr_hi[1:, idx] = val
-        ulo[:, [2, 3, 4]] = 0.0
-        uhi[:, [2, 3, 4]] = 0.0
+        fixed = np.zeros(NX)
+        fixed[2] = env.plane_z
+        xlo[1:, PLANAR_FIXED_STATES] = fixed[list(PLANAR_FIXED_STATES)]
+        xhi[1:, PLANAR_FIXED_STATES] = fixed[list(PLANAR_FIXED_STATES)]
+        ulo[:, PLANAR_FIXED_CONTROLS] = 0.0
+        uhi[:, PLANAR_FIXED_CONTROLS] = 0.0
     x0 = pb.start.as_vector()
     xlo[0], xhi[0] = x0, x0
     with np.errstate(invalid="ignore"):
         xlo_s, xhi_s = sc.scale_x(xlo), sc.scale_x(xhi)
     rb = row_blocks["bounds"]
-    lo = np.concatenate([xlo_s.ravel(), (ulo / sc.u_scale).ravel()])
-    hi = np.concatenate([xhi_s.ravel(), (uhi / sc.u_scale).ravel()])
-    lo_all[rb] = np.nan_to_num(lo, neginf=-INF, posinf=INF)
-    hi_all[rb] = np.nan_to_num(hi, neginf=-INF, posinf=INF)
+    lo = np.concatenate([xlo_s.ravel(), (ulo / sc.u_scale).ravel()])[layout.bound_vars]
+    hi = np.concatenate([xhi_s.ravel(), (uhi / sc.u_scale).ravel()])[layout.bound_vars]
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise AssertionError("a bound row without a finite bound")  # bounded_variables and this disagree
+    lo_all[rb] = lo
+    hi_all[rb] = hi
     # cost: 1/2 z^T P z with P = 2 R S_u^2 dt / (F_max^2 T), R = I
     diag = np.zeros(layout.nz)
     j_scale = lim.f_max ** 2 * pb.dt  # a knot at full force costs 1
@@ -167,22 +174,28 @@ def write_linearization(values: QPValues, problem: PlanProblem, layout: QPLayout
     rd = row_blocks["dyn"]
     lo_all[rd] = rhs.ravel()
     hi_all[rd] = rhs.ravel()
-    # tangent planes of the norm polytopes at the reference
-    for name, ref in (("norm_v", lin.x_ref[1:, V]), ("norm_w", lin.x_ref[1:, W]),
-                      ("norm_f", lin.u_ref[:, 0:3]), ("norm_m", lin.u_ref[:, 3:6])):
+    # tangent planes of the norm polytopes at the reference; a tangent along an axis (or at a zero
+    # reference) repeats the cube's row there, and is switched off rather than held twice
+    for name, ref, limit, scale in (("norm_v", lin.x_ref[1:, V], problem.limits.v_max, xs[3]),
+                                    ("norm_w", lin.x_ref[1:, W], problem.limits.w_max, xs[10]),
+                                    ("norm_f", lin.u_ref[:, 0:3], problem.limits.f_max, us[0]),
+                                    ("norm_m", lin.u_ref[:, 3:6], problem.limits.m_max, us[3])):
         norm = np.linalg.norm(ref, axis=1, keepdims=True)
         tangent = np.where(norm > 1e-9, ref / np.maximum(norm, 1e-300), np.array([1.0, 0.0, 0.0]))
         blk = vals[blocks[name]].reshape(-1, NORM_ROWS, 3)
         blk[:, -1, :] = tangent
         vals[blocks[name]] = blk.ravel()
-    # trust region bounds around the scaled reference
-    xr = sc.scale_x(lin.x_ref[1:]).ravel()
-    n_tr = NX * N
-    rt = row_blocks["trust"]
-    lo, hi = lo_all[rt], hi_all[rt]
-    hi[:n_tr], lo[:n_tr] = xr + trust_region, -INF
-    lo[n_tr:], hi[n_tr:] = xr - trust_region, INF
-    lo_all[rt], hi_all[rt] = lo, hi
+        tangent_rows = np.arange(row_blocks[name].start, row_blocks[name].stop).reshape(-1, NORM_ROWS)[:, -1]
+        repeats_axis = np.max(np.abs(tangent), axis=1) > 1.0 - 1e-9
+        hi_all[tangent_rows] = np.where(repeats_axis, INF, limit / scale)
+    if layout.trust_rows:  # trust region bounds around the scaled reference
+        xr = sc.scale_x(lin.x_ref[1:]).ravel()
+        n_tr = NX * N
+        rt = row_blocks["trust"]
+        lo, hi = lo_all[rt], hi_all[rt]
+        hi[:n_tr], lo[:n_tr] = xr + trust_region, -INF
+        lo[n_tr:], hi[n_tr:] = xr - trust_region, INF
+        lo_all[rt], hi_all[rt] = lo, hi
     # keep-out rows: n . r~ + s~ >= (d_safe - sd + n . (r_ref - off)) / L
     if layout.n_obs:
         n = lin.sd_grad.reshape(-1, 3)
@@ -201,11 +214,12 @@ def write_linearization(values: QPValues, problem: PlanProblem, layout: QPLayout
 def write_weights(values: QPValues, layout: QPLayout, sc: Scaling, lin: Linearization,
                   trust_region: float, penalty: float) -> None:
     """After a rejection only the trust-region bounds and the penalty change (the reference is kept)."""
-    xr = sc.scale_x(lin.x_ref[1:]).ravel()
-    n_tr = NX * layout.N
-    rt = layout.row_blocks["trust"]
-    lo, hi = values.l[rt], values.u[rt]
-    hi[:n_tr] = xr + trust_region
-    lo[n_tr:] = xr - trust_region
-    values.l[rt], values.u[rt] = lo, hi
+    if layout.trust_rows:
+        xr = sc.scale_x(lin.x_ref[1:]).ravel()
+        n_tr = NX * layout.N
+        rt = layout.row_blocks["trust"]
+        lo, hi = values.l[rt], values.u[rt]
+        hi[:n_tr] = xr + trust_region
+        lo[n_tr:] = xr - trust_region
+        values.l[rt], values.u[rt] = lo, hi
     values.q[layout.off_tr:] = penalty

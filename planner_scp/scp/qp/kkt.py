@@ -34,6 +34,11 @@ def kkt_matrix(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: 
     return sp.csc_matrix((data, indices, indptr), shape=(n + m, n + m))
 
 
+#: steps of iterative refinement towards the *unregularised* system: the regularisation keeps the
+#: factorisation stable where held rows are dependent, but left alone its -reg * y shifts every held
+#: row by up to reg |y|, and with the large multipliers of long horizons those shifts add up to a start
+#: ADMM has to walk away from (refinement leaves the dependent directions where the first solve put them)
+REFINEMENT_STEPS = 3
 #: a held-row set that differs from the factorised one in more rows than this is factorised afresh
 #: (each differing row costs one pair of triangular solves; a factorisation costs a few tens of them)
 KKT_BORDER_MAX = 24
@@ -47,8 +52,8 @@ class HeldRowKKT:
     terminal pose released, wrong-sign rows dropped). The first set's matrix is factorised; a later
     set is that matrix bordered by the rows it adds and, for each row it drops, by a unit column
     that frees the row's equation and a unit row that pins its multiplier at zero (exactly the
-    smaller system), solved through the dense Schur complement of the border and one step of
-    iterative refinement (the proximal weight 1e-6 makes these systems ill-conditioned). The
+    smaller system), solved through the dense Schur complement of the border, then refined towards the
+    unregularised system (``REFINEMENT_STEPS``; the proximal weight makes these systems ill-conditioned). The
     factorisation dominates the start's time (docs/benchmarks.md), so it is done once per plan.
     """
 
@@ -63,8 +68,19 @@ class HeldRowKKT:
         self.lu = spla.splu(self.matrix)
         self.position = np.full(self.a.shape[0], -1)
         self.position[rows] = np.arange(rows.size)
+        self._solved: dict[tuple[str, int], np.ndarray] = {}
 
-    def solve(self, rows: np.ndarray, r_primal: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _solved_column(self, key: tuple[str, int], border: sp.csc_matrix, j: int) -> np.ndarray:
+        """The factorised matrix's inverse times border column ``j`` (cached per added or dropped row:
+        successive row sets share most of their border)."""
+        col = self._solved.get(key)
+        if col is None:
+            col = self.lu.solve(border[:, j].toarray().ravel())
+            self._solved[key] = col
+        return col
+
+    def solve(self, rows: np.ndarray, r_primal: np.ndarray, target: np.ndarray,
+              refinement: int = REFINEMENT_STEPS) -> tuple[np.ndarray, np.ndarray]:
         """Primal point and multipliers (one per entry of the sorted ``rows``) of the system holding
         ``rows`` at ``target``, primal right-hand side ``r_primal``. Raises RuntimeError or
         LinAlgError if it is singular."""
@@ -80,19 +96,30 @@ class HeldRowKKT:
         r0 = np.zeros(n + m0)
         r0[:n] = r_primal
         r0[n + self.position[rows[in_base]]] = target[in_base]
+        dual_reg = np.zeros(n + m0)
+        dual_reg[n:] = self.reg
+
+        def unregularised(w: np.ndarray) -> np.ndarray:  # the base system without -reg I, times w
+            return self.matrix @ w + dual_reg * w
+
         if not (added.size or dropped.size):
             sol = self.lu.solve(r0)
+            for _ in range(refinement):
+                sol = sol + self.lu.solve(r0 - unregularised(sol))
             return sol[:n], sol[n:]
         k = added.size + dropped.size
-        border = np.zeros((n + m0, k))
-        border[:n, :added.size] = self.a[added].toarray().T
-        border[n + self.position[dropped], added.size + np.arange(dropped.size)] = 1.0
+        top = self.a[added].T.tocsc()  # the added rows' columns in the primal block
+        unit = sp.csc_matrix((np.ones(dropped.size), (n + self.position[dropped], np.arange(dropped.size))),
+                             shape=(n + m0, dropped.size))
+        border = sp.hstack([sp.vstack([top, sp.csc_matrix((m0, added.size))]), unit], format="csc")
+        solved_border = np.column_stack([self._solved_column(("add", r), border, j) for j, r in enumerate(added)]
+                                        + [self._solved_column(("drop", r), border, added.size + j)
+                                           for j, r in enumerate(dropped)])
         corner = np.zeros(k)
         corner[:added.size] = -self.reg
         r_border = np.zeros(k)
         r_border[:added.size] = target[~in_base]
-        solved_border = self.lu.solve(border)
-        schur = np.diag(corner) - border.T @ solved_border
+        schur = np.diag(corner) - (border.T @ solved_border)
 
         def bordered(r_a: np.ndarray, r_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             w0 = self.lu.solve(r_a)
@@ -100,8 +127,9 @@ class HeldRowKKT:
             return w0 - solved_border @ v, v
 
         w, v = bordered(r0, r_border)
-        dw, dv = bordered(r0 - self.matrix @ w - border @ v, r_border - border.T @ w - corner * v)
-        w, v = w + dw, v + dv
+        for _ in range(refinement):
+            dw, dv = bordered(r0 - unregularised(w) - border @ v, r_border - border.T @ w)
+            w, v = w + dw, v + dv
         y = np.empty(rows.size)
         y[in_base] = w[n + self.position[rows[in_base]]]
         y[~in_base] = v[:added.size]

@@ -2,12 +2,12 @@
 entries of ``A`` are structurally non-zero.
 
 Decision vector ``z = [x_0..x_N, u_0..u_{N-1}, s_tr_1..s_tr_N, s_obs_(k,j)]``. Row blocks, in order:
-``bounds`` (identity on x and u), ``dyn`` (``x_{k+1} - Ad_k x_k - Bd_k u_k``), ``att`` (terminal
+``bounds`` (identity on the variables that have a bound of their own: :func:`bounded_variables`), ``dyn`` (``x_{k+1} - Ad_k x_k - Bd_k u_k``), ``att`` (terminal
 attitude, 3 rows), ``goal_ball`` (terminal position polytope), ``norm_v``/``norm_w``/``norm_f``/
 ``norm_m`` (the cube plus a tangent row per vector and knot), ``trust`` (``x -/+ s_tr``), ``obs``
 (keep-out, ``n . r_k + s_kj``) and ``slack`` (``s >= 0``).
 
-The layout depends only on N and the obstacle count, so :func:`layout_for` builds it once and shares
+The layout depends only on N, the obstacle count and whether the robot is planar, so :func:`layout_for` builds it once and shares
 the same read-only :class:`QPLayout` between plans; values and bounds are each plan's own
 (:mod:`planner_scp.scp.qp.assembly`).
 """
@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
 from planner_scp.core.dynamics import NU, NX, Q, R, V, W
-from planner_scp.scp.qp.polytopes import BALL_DIRECTIONS, NORM_DIRECTIONS
+from planner_scp.core.polytopes import BALL_DIRECTIONS, NORM_DIRECTIONS
 
 # structural non-zeros of the discrete Jacobians (see core.dynamics.discretize)
 _AD_BLOCKS = [(R, R, "diag"), (R, V, "diag"), (V, V, "diag"), (Q, Q, "full"), (Q, W, "full"), (W, W, "full")]
@@ -55,6 +55,30 @@ NORM_ROWS = NORM_DIRECTIONS.shape[0] + 1
 LAYOUT_CACHE_SIZE = 16
 
 
+#: state components a planar robot keeps fixed (height, out-of-plane velocity, roll/pitch quaternion
+#: components and rates) and the controls it does not have (vertical force, roll and pitch moments)
+PLANAR_FIXED_STATES = (2, 5, 6, 7, 10, 11)
+PLANAR_FIXED_CONTROLS = (2, 3, 4)
+
+
+def bounded_variables(num_knots: int, planar: bool) -> np.ndarray:
+    """Indices in ``z`` (sorted) of the variables with a bound row: the initial state, the positions
+    (keep-in box), the terminal velocity and rate (rest), and a planar robot's fixed components.
+
+    The limits on ``v``, ``w``, ``F`` and ``M`` are the norm polytopes' rows and the goal's the goal
+    polytope's, so they get no bound row of their own: a duplicate row doubles an active constraint,
+    which leaves the multipliers undetermined and makes the KKT systems of the Newton start singular,
+    and an unbounded row costs ADMM time for nothing.
+    """
+    N = num_knots
+    k = np.arange(1, N + 1)
+    parts = [np.arange(NX), state_index(k, np.arange(3)).ravel(), state_index(N, np.r_[3:6, 10:13]).ravel()]
+    if planar:
+        parts.append(state_index(k, np.asarray(PLANAR_FIXED_STATES)).ravel())
+        parts.append(control_index(NX * (N + 1), np.arange(N), np.asarray(PLANAR_FIXED_CONTROLS)).ravel())
+    return np.unique(np.concatenate(parts))
+
+
 def state_index(k: ArrayLike, i: ArrayLike) -> np.ndarray:
     """Index in ``z`` of state component ``i`` at knot ``k`` (broadcast over both)."""
     return NX * np.asarray(k)[..., None] + np.asarray(i)
@@ -75,6 +99,9 @@ class QPLayout:
 
     N: int
     n_obs: int
+    planar: bool
+    trust_rows: bool
+    bound_vars: np.ndarray  # the variables of the bound rows, in row order (bounded_variables)
     nX: int
     off_u: int
     off_tr: int
@@ -100,16 +127,26 @@ class QPLayout:
     @property
     def goal_rows(self) -> np.ndarray:
         """The bound rows of the terminal position r_N."""
-        return self.row_blocks["bounds"].start + NX * self.N + np.arange(3)
+        return self.bound_rows(state_index(self.N, np.arange(3)))
+
+    def bound_rows(self, variables: np.ndarray) -> np.ndarray:
+        """The bound rows of ``variables`` (each must have one)."""
+        return self.row_blocks["bounds"].start + np.searchsorted(self.bound_vars, variables)
 
     def matrix(self, vals: np.ndarray) -> sp.csc_matrix:
         """``A`` with the COO values ``vals``."""
         return sp.csc_matrix((vals[self.perm], self.csc_indices, self.csc_indptr), shape=(self.n_rows, self.nz))
 
 
+def layout_for(num_knots: int, n_obs: int, planar: bool = False, trust_rows: bool = True) -> QPLayout:
+    """The layout for N = ``num_knots``, ``n_obs`` keep-out boxes, a planar robot or not, with or without
+    the trust-region rows (built once, then shared). Without them the trust-region slacks stay variables
+    (held at zero by their cost), so both layouts index ``z`` alike."""
+    return _layout(int(num_knots), int(n_obs), bool(planar), bool(trust_rows))
+
+
 @lru_cache(maxsize=LAYOUT_CACHE_SIZE)
-def layout_for(num_knots: int, n_obs: int) -> QPLayout:
-    """The layout for N = ``num_knots`` and ``n_obs`` keep-out boxes (built once, then shared)."""
+def _layout(num_knots: int, n_obs: int, planar: bool, trust_rows: bool) -> QPLayout:
     N = num_knots
     nX = NX * (N + 1)
     off_u = nX
@@ -136,9 +173,9 @@ def layout_for(num_knots: int, n_obs: int) -> QPLayout:
         nnz += r.size
         nrow += n_rows
 
-    # bounds: identity on x and u
-    n_xu = nX + NU * N
-    add("bounds", np.arange(n_xu), np.arange(n_xu), n_xu)
+    # bounds: identity on the variables with a bound of their own
+    bound_vars = bounded_variables(N, planar)
+    add("bounds", np.arange(bound_vars.size), bound_vars, bound_vars.size)
     # dynamics: rows 13k..13k+12 for k = 0..N-1
     k = np.arange(N)
     r_next = (NX * k[:, None] + np.arange(NX)).ravel()
@@ -173,7 +210,8 @@ def layout_for(num_knots: int, n_obs: int) -> QPLayout:
     n_tr = NX * N
     r = np.concatenate([np.arange(n_tr), np.arange(n_tr), n_tr + np.arange(n_tr), n_tr + np.arange(n_tr)])
     c = np.concatenate([xcols, scols, xcols, scols])
-    add("trust", r, c, 2 * n_tr)
+    if trust_rows:
+        add("trust", r, c, 2 * n_tr)
     # keep-out: row (k, j): n . r_k + s_kj
     if n_obs:
         kj_k = np.repeat(kk, n_obs)
@@ -194,8 +232,8 @@ def layout_for(num_knots: int, n_obs: int) -> QPLayout:
         raise AssertionError("duplicate entries in the QP pattern")
     perm = marker.data.astype(np.int64) - 1
     csc_indices, csc_indptr = marker.indices.copy(), marker.indptr.copy()
-    for arr in (coo_rows, coo_cols, perm, csc_indices, csc_indptr):
+    for arr in (coo_rows, coo_cols, perm, csc_indices, csc_indptr, bound_vars):
         arr.setflags(write=False)
-    return QPLayout(N=N, n_obs=n_obs, nX=nX, off_u=off_u, off_tr=off_tr, off_ob=off_ob, nz=nz, n_rows=nrow,
+    return QPLayout(N=N, n_obs=n_obs, planar=planar, trust_rows=trust_rows, bound_vars=bound_vars, nX=nX, off_u=off_u, off_tr=off_tr, off_ob=off_ob, nz=nz, n_rows=nrow,
                     blocks=MappingProxyType(blocks), row_blocks=MappingProxyType(row_blocks), coo_rows=coo_rows,
                     coo_cols=coo_cols, perm=perm, csc_indices=csc_indices, csc_indptr=csc_indptr)

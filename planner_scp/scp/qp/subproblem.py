@@ -2,12 +2,15 @@
 
 :class:`ConvexSubproblem` ties the rooms of this package together for one plan: the shared layout
 (:mod:`~planner_scp.scp.qp.layout`), the plan's values (:mod:`~planner_scp.scp.qp.assembly`), the
-OSQP workspace (:mod:`~planner_scp.scp.qp.workspace`) and the first QP's start
-(:mod:`~planner_scp.scp.qp.duals`, :mod:`~planner_scp.scp.qp.equality_start`). The pattern is built
-once per (N, obstacle count); each SCP iteration rewrites values in place.
+OSQP workspace (:mod:`~planner_scp.scp.qp.workspace`) and where ADMM starts each QP
+(:mod:`~planner_scp.scp.qp.duals`, :mod:`~planner_scp.scp.qp.newton_start`, chosen by
+:mod:`~planner_scp.scp.qp.residual`). The pattern is built once per shape; each SCP iteration rewrites
+values in place.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -16,9 +19,11 @@ from planner_scp.core.dynamics import NU, NX
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.scaling import Scaling
 from planner_scp.scp.linearization import Linearization
-from planner_scp.scp.qp import duals, equality_start
+from planner_scp.scp.qp import duals
 from planner_scp.scp.qp.assembly import constant_values, write_linearization, write_weights
 from planner_scp.scp.qp.layout import layout_for
+from planner_scp.scp.qp.newton_start import NewtonStart, newton_start
+from planner_scp.scp.qp.residual import Tolerance, kkt_residual
 from planner_scp.scp.qp.workspace import OsqpWorkspace, QPSolution, QPStatus, map_status
 
 
@@ -26,15 +31,17 @@ class ConvexSubproblem:
     """The QP of one plan: layout shared, values and OSQP workspace built once, values updated per iteration."""
 
     def __init__(self, problem: PlanProblem, lin: Linearization, trust_region: float, penalty: float,
-                 osqp_settings: dict, scale_variables: bool = True):
+                 osqp_settings: dict, scale_variables: bool = True, trust_rows: bool = True):
         self.problem = problem
         self.scaling = Scaling.for_problem(problem, scale_variables)
-        self.layout = layout_for(problem.num_knots, len(problem.obstacles))
+        self.layout = layout_for(problem.num_knots, len(problem.obstacles), problem.environment.planar, trust_rows)
         self.values = constant_values(problem, self.layout, self.scaling)
         write_linearization(self.values, problem, self.layout, self.scaling, lin, trust_region, penalty)
         v = self.values
         self.workspace = OsqpWorkspace(v.P, v.q, self.matrix(), v.l, v.u, osqp_settings)
+        self.tolerance = Tolerance(osqp_settings["eps_abs"], osqp_settings["eps_rel"], osqp_settings["rho"])
         self._last_z: np.ndarray | None = None  # scaled solution of the last solve
+        self._last_y: np.ndarray | None = None  # ...and its multipliers
 
     @property
     def cost_scale(self) -> float:
@@ -50,15 +57,34 @@ class ConvexSubproblem:
         return self.workspace.take_time()
 
     # ------------------------------------------------------------------ updates
-    def update(self, lin: Linearization, trust_region: float, penalty: float, estimate_duals: bool = False) -> None:
-        """New reference: rewrite values in place. ``estimate_duals``: restart OSQP from the last
-        solution with the multipliers of *this* QP at it (:meth:`estimate_duals`) instead of the
-        previous QP's, which the new linearisation has made stale."""
+    def update(self, lin: Linearization, trust_region: float, penalty: float, estimate_duals: bool = False,
+               newton: bool = False) -> str:
+        """New reference: rewrite values in place and choose where ADMM restarts; returns the start's kind.
+
+        Candidates, from the last solution ``z`` (scaled): OSQP's own iterate (``"kept"``: the
+        previous QP's multipliers, which the new linearisation has made stale), ``z`` with the
+        multipliers of *this* QP at it (``"estimate"``, with ``estimate_duals``) and the Newton point
+        of this QP from ``z`` and the previous multipliers (``"newton"``, with ``newton``); the one
+        with the smallest :func:`~planner_scp.scp.qp.residual.kkt_residual` starts ADMM.
+        """
         v = self.values
         write_linearization(v, self.problem, self.layout, self.scaling, lin, trust_region, penalty)
         self.workspace.update(q=v.q, l=v.l, u=v.u, Ax=v.vals[self.layout.perm])
-        if estimate_duals and self._last_z is not None:
-            self.workspace.warm_start(self._last_z, self.estimate_duals(self._last_z))
+        if self._last_z is None or not (estimate_duals or newton):
+            return "kept"
+        z, y_last = self._last_z, self._last_y
+        a = sp.csr_matrix(self.matrix())
+        candidates = [("kept", z, y_last)] if y_last is not None else []
+        if estimate_duals:
+            candidates.append(("estimate", z, self.estimate_duals(z)))
+        if newton:
+            start = self.newton_start(z, y_last)
+            if start is not None:
+                candidates.append(("newton", start.z, start.y))
+        kind, z0, y0 = self._best(a, candidates)
+        if kind != "kept":
+            self.workspace.warm_start(z0, y0)
+        return kind
 
     def update_weights(self, trust_region: float, penalty: float, lin: Linearization) -> None:
         """Cheaper update after a rejection: only bounds and costs change (the reference is kept)."""
@@ -69,31 +95,41 @@ class ConvexSubproblem:
     def set_tolerance(self, eps_abs: float, eps_rel: float) -> None:
         """OSQP's termination tolerances for the next solves (the factorisation is kept)."""
         self.workspace.set_tolerance(eps_abs, eps_rel)
+        self.tolerance = replace(self.tolerance, eps_abs=eps_abs, eps_rel=eps_rel)
 
-    # ------------------------------------------------------------------ the first QP's start
+    # ------------------------------------------------------------------ starts
     def warm_start_from(self, x: np.ndarray, u: np.ndarray, estimate_duals: bool = True,
-                        equality_start: bool = False) -> bool:
-        """Warm start the first QP of a plan from a physical trajectory; True if the equality start was used.
+                        equality_start: bool = False) -> str:
+        """Warm start the first QP of a plan from a physical trajectory; returns the start's kind.
 
-        The primal part is the trajectory (slacks zero). The dual part is :meth:`estimate_duals` of
-        it, or zero (ADMM then spends many iterations rediscovering the multipliers even from the
-        exact solution). With ``equality_start`` (and ``estimate_duals``) ADMM starts from
-        :meth:`equality_start` of the trajectory instead, where that system is regular and the Newton
-        point is no farther from the QP's feasible set than the trajectory (:meth:`primal_residual`);
-        a near-solution guess keeps its own point.
+        ``"guess"``: the trajectory (slacks zero) with the multipliers that make it closest to
+        stationary (:meth:`estimate_duals`), or zero ones without ``estimate_duals`` (ADMM then spends
+        many iterations rediscovering them even from the exact solution). ``"equality"``: with
+        ``equality_start`` (and ``estimate_duals``), the QP's Newton point from the trajectory
+        (:meth:`newton_start`), where its :func:`~planner_scp.scp.qp.residual.kkt_residual` is
+        smaller than the guess's: a near-solution guess keeps its own point.
         """
         z = self.variables_from(x, u)
-        start = self.equality_start(z) if (equality_start and estimate_duals) else None
-        if start is not None:
-            a = self.matrix()
-            if self.primal_residual(start[0], a) > self.primal_residual(z, a):
-                start = None  # a guess already nearer the QP's feasible set (a near-solution) keeps its point
-        if start is not None:
-            z, y = start
-        else:
-            y = self.estimate_duals(z) if estimate_duals else np.zeros(self.layout.n_rows)
-        self.workspace.warm_start(z, y)
-        return start is not None
+        y = self.estimate_duals(z) if estimate_duals else np.zeros(self.layout.n_rows)
+        candidates = [("guess", z, y)]
+        if equality_start and estimate_duals:
+            start = self.newton_start(z)
+            if start is not None:
+                candidates.append(("equality", start.z, start.y))
+        kind, z0, y0 = self._best(sp.csr_matrix(self.matrix()), candidates)
+        self.workspace.warm_start(z0, y0)
+        return kind
+
+    def start_residual(self, z: np.ndarray, y: np.ndarray, a: sp.spmatrix | None = None) -> float:
+        """:func:`~planner_scp.scp.qp.residual.kkt_residual` of ``(z, y)`` for this QP (1: OSQP would stop)."""
+        v = self.values
+        return kkt_residual(self.matrix() if a is None else a, v.P, v.q, v.l, v.u, z, y, self.tolerance)
+
+    def _best(self, a: sp.spmatrix, candidates: list[tuple[str, np.ndarray, np.ndarray]]
+              ) -> tuple[str, np.ndarray, np.ndarray]:
+        """The candidate start nearest to the QP's KKT conditions (the first one on a tie)."""
+        scores = [self.start_residual(z, y, a) for _, z, y in candidates]
+        return candidates[int(np.argmin(scores))]
 
     def variables_from(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The QP's (scaled) variable vector of a physical trajectory, slacks zero: the inverse of
@@ -104,30 +140,27 @@ class ConvexSubproblem:
         z[lay.off_u: lay.off_tr] = (u / self.scaling.u_scale).ravel()
         return z
 
-    def primal_residual(self, z: np.ndarray, a: sp.spmatrix | None = None) -> float:
-        """OSQP's primal residual at ``z``: the largest distance of a row ``A z`` outside ``[l, u]``
-        (``a``: the current constraint matrix, when the caller has it already)."""
-        az = (self.matrix() if a is None else a) @ z
-        return float(np.max(np.maximum(az - self.values.u, 0.0) + np.maximum(self.values.l - az, 0.0)))
-
     def estimate_duals(self, z: np.ndarray) -> np.ndarray:
         """:func:`planner_scp.scp.qp.duals.estimate_duals` for this QP."""
         return duals.estimate_duals(self.layout, self.values, z)
 
-    def equality_start(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """:func:`planner_scp.scp.qp.equality_start.equality_start` for this QP."""
-        return equality_start.equality_start(self.layout, self.values, z)
+    def newton_start(self, z: np.ndarray, hint: np.ndarray | None = None) -> NewtonStart | None:
+        """:func:`planner_scp.scp.qp.newton_start.newton_start` for this QP."""
+        return newton_start(self.layout, self.values, z, self.tolerance, hint)
 
     # ------------------------------------------------------------------ solve
     def solve(self) -> QPSolution:
         """Solve the current QP (OSQP warm-starts from its last iterate or the given start)."""
         res = self.workspace.solve()
+        used = int(res.info.iter)
         info = res.info
         status = map_status(info.status_val)
         osqp_time = self.workspace.take_time()
         lay = self.layout
         z = res.x
-        self._last_z = None
+        self._last_z = self._last_y = None
+        if res.y is not None and np.all(np.isfinite(res.y)):
+            self._last_y = np.array(res.y)
         if z is None or not np.all(np.isfinite(z)):
             z = np.full(lay.nz, np.nan)
             if status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE):
@@ -138,5 +171,5 @@ class ConvexSubproblem:
         x = sc.unscale_x(z[: lay.nX].reshape(N + 1, NX))
         u = z[lay.off_u: lay.off_tr].reshape(N, NU) * sc.u_scale
         return QPSolution(status=status, x=x, u=u, trust_slack=z[lay.off_tr: lay.off_ob],
-                          obstacle_slack=z[lay.off_ob:].reshape(N, lay.n_obs), iterations=int(info.iter),
+                          obstacle_slack=z[lay.off_ob:].reshape(N, lay.n_obs), iterations=used,
                           osqp_time_s=osqp_time, objective=float(info.obj_val))

@@ -1,0 +1,156 @@
+"""The Newton start (scp.qp.newton_start) and the choice among starts (scp.qp.residual, ConvexSubproblem)."""
+
+from pathlib import Path
+
+import numpy as np
+import osqp
+import pytest
+import scipy.sparse as sp
+
+from planner_scp.files.problem_file import load_problem
+from planner_scp.guesses.cold import cold_guess
+from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.gusto import plan
+from planner_scp.scp.linearization import linearize
+from planner_scp.scp.qp.newton_start import PROXIMAL, REGULARISATION
+from planner_scp.scp.qp.subproblem import ConvexSubproblem
+
+ROOT = Path(__file__).resolve().parents[2]
+OSQP_CHECK_INTERVAL = 25  # OSQP's default check_termination: its first look at the residuals
+
+
+@pytest.fixture
+def granite_rotation():
+    """Planar: the plane's fixed coordinates are bound rows next to the dynamics that keep them."""
+    return load_problem(ROOT / "config" / "problems" / "granite_rotation.yaml")
+
+
+def _subproblem(problem, guess, cfg=None):
+    cfg = cfg or GustoConfig()
+    qp = ConvexSubproblem(problem, linearize(problem, guess.x, guess.u), cfg.trust_region_init, cfg.penalty_init,
+                          cfg.osqp_settings())
+    return qp, qp.variables_from(guess.x, guess.u)
+
+
+def _accurate(qp):
+    """The QP solved by OSQP to 1e-10 (the reference the Newton start is held against)."""
+    v = qp.values
+    s = osqp.OSQP()
+    s.setup(v.P, v.q, qp.matrix(), v.l, v.u, eps_abs=1e-10, eps_rel=1e-10, max_iter=200000, polishing=True,
+            verbose=False)
+    res = s.solve(raise_error=False)
+    assert res.info.status == "solved"
+    return res.x, res.y
+
+
+def _admm_iterations_from(qp, z, y):
+    v = qp.values
+    s = osqp.OSQP()
+    s.setup(v.P, v.q, qp.matrix(), v.l, v.u, **GustoConfig().osqp_settings())
+    s.warm_start(x=z, y=y)
+    return s.solve(raise_error=False).info.iter
+
+
+@pytest.mark.parametrize("name", ["iss_translation", "iss_rotation", "iss_obstacle", "granite_rotation"])
+def test_from_the_cold_guess_the_newton_start_is_the_first_qps_solution(name, request):
+    """Dual active-set steps from the straight line reach the QP's KKT point: OSQP started there stops at
+    its first termination check, and the point is the accurate solution (up to the proximal term)."""
+    problem = request.getfixturevalue(name)
+    qp, z = _subproblem(problem, cold_guess(problem))
+    start = qp.newton_start(z)
+    assert start is not None and start.converged and start.residual <= 1.0
+    z_ref, _ = _accurate(qp)
+    assert np.max(np.abs(start.z - z_ref)) <= 1e-3  # OSQP at its default tolerance is no closer
+    assert _admm_iterations_from(qp, start.z, start.y) == OSQP_CHECK_INTERVAL
+    cold = qp.estimate_duals(z)
+    assert _admm_iterations_from(qp, z, cold) > OSQP_CHECK_INTERVAL  # the guess itself is no such point
+
+
+@pytest.mark.parametrize("name", ["iss_rotation", "iss_obstacle"])
+def test_at_the_solution_with_its_multipliers_the_newton_start_stays_there(name, request):
+    problem = request.getfixturevalue(name)
+    qp, _ = _subproblem(problem, cold_guess(problem))
+    z_ref, y_ref = _accurate(qp)
+    start = qp.newton_start(z_ref, y_ref)
+    assert start.converged and start.steps <= 2
+    assert np.max(np.abs(start.z - z_ref)) <= 1e-5
+    assert start.residual <= 1.0
+
+
+def test_a_restart_after_an_accepted_step_is_the_new_qps_solution(iss_obstacle):
+    """The QP relinearised about the last solution, from that solution and its multipliers."""
+    qp, _ = _subproblem(iss_obstacle, cold_guess(iss_obstacle))
+    qp.warm_start_from(cold_guess(iss_obstacle).x, cold_guess(iss_obstacle).u, equality_start=True)
+    sol = qp.solve()
+    cfg = GustoConfig()
+    kind = qp.update(linearize(iss_obstacle, sol.x, sol.u), cfg.trust_region_init, cfg.penalty_init,
+                     estimate_duals=True, newton=True)
+    assert kind == "newton"
+    assert qp.solve().iterations == OSQP_CHECK_INTERVAL
+
+
+def test_a_non_finite_point_gets_no_newton_start_and_the_guess_starts(iss_rotation):
+    qp, z = _subproblem(iss_rotation, cold_guess(iss_rotation))
+    assert qp.newton_start(np.full_like(z, np.nan)) is None
+    n = qp.layout.N
+    assert qp.warm_start_from(np.full((n + 1, 13), np.nan), np.zeros((n, 6)), equality_start=True) == "guess"
+
+
+def test_the_start_nearest_the_kkt_conditions_is_taken(iss_rotation):
+    """From the cold guess the Newton point wins; from the converged solution (a guess that is already a
+    KKT point of its own linearisation) the guess keeps its point and the plan stops after one QP."""
+    qp, _ = _subproblem(iss_rotation, cold_guess(iss_rotation))
+    cold = cold_guess(iss_rotation)
+    assert qp.warm_start_from(cold.x, cold.u, equality_start=True) == "equality"
+    solved = plan(iss_rotation)
+    again = plan(iss_rotation, initial_guess=solved.trajectory)
+    assert again.solved and again.scp_iterations == 1 and again.qp_iterations == OSQP_CHECK_INTERVAL
+    assert abs(again.cost - solved.cost) <= 1e-3 * solved.cost
+
+
+def test_equality_start_max_knots_limits_the_first_qps_newton_start(iss_rotation):
+    assert plan(iss_rotation).first_qp_start == "equality"
+    limited = GustoConfig(equality_start_max_knots=iss_rotation.num_knots - 1)
+    assert plan(iss_rotation, limited).first_qp_start == "guess"
+
+
+@pytest.mark.parametrize("name", ["iss_obstacle", "granite_rotation"])
+def test_bordered_kkt_solves_solve_the_unregularised_system(name, request):
+    """HeldRowKKT: a later row set (rows dropped, others added) solved through the border of the first
+    set's factorisation, refined, satisfies the unregularised KKT system of that set."""
+    from planner_scp.scp.qp.kkt import HeldRowKKT, kkt_matrix
+
+    problem = request.getfixturevalue(name)
+    qp, z = _subproblem(problem, cold_guess(problem))
+    a = sp.csr_matrix(qp.matrix())
+    hessian = qp.values.P.diagonal() + PROXIMAL
+    fixed = np.flatnonzero((qp.values.u - qp.values.l) <= 1e-12 * (1.0 + np.abs(qp.values.l)))
+    goal = qp.layout.goal_rows
+    ball = np.arange(qp.layout.row_blocks["goal_ball"].start, qp.layout.row_blocks["goal_ball"].stop)
+    slack = np.arange(qp.layout.slack_rows.start, qp.layout.slack_rows.stop)
+    first = np.union1d(np.union1d(fixed, goal), slack)
+    later = np.union1d(np.setdiff1d(first, np.r_[goal, slack[:4]]), ball[[0, 5, 11]])  # 7 dropped, 3 added
+    rng = np.random.default_rng(0)
+    target = a @ (z + 0.01 * rng.normal(size=z.size))  # consistent for dependent rows (a planar robot's)
+    r_primal = PROXIMAL * z - qp.values.q
+    system = HeldRowKKT(hessian, a, REGULARISATION)
+    for rows in (first, later):
+        x, y = system.solve(rows, r_primal, target[rows])
+        k0 = kkt_matrix(hessian, a[rows], 0.0)
+        rhs = np.concatenate([r_primal, target[rows]])
+        assert np.max(np.abs(k0 @ np.concatenate([x, y]) - rhs)) <= 1e-8 * max(1.0, np.max(np.abs(rhs)))
+    assert system.base is first  # the later set reused the first set's factorisation
+
+
+def test_lazy_trust_region_gives_the_plan_the_trust_region_rows_give(iss_obstacle, iss_rotation):
+    """Without the trust-region rows the subproblem is the same wherever its solution stays in the region;
+    a plan whose solution leaves it (a small Delta_0) switches to the rows and matches the plan with them."""
+    for problem, cfg in ((iss_rotation, {}), (iss_obstacle, {}), (iss_rotation, {"trust_region_init": 0.05})):
+        lazy = plan(problem, GustoConfig(lazy_trust_region=True, **cfg))
+        rows = plan(problem, GustoConfig(lazy_trust_region=False, **cfg))
+        assert lazy.status == rows.status and lazy.scp_iterations == rows.scp_iterations
+        assert abs(lazy.cost - rows.cost) <= 1e-6 * max(rows.cost, 1e-9)
+        assert [h.reason for h in lazy.history] == [h.reason for h in rows.history]
+    small = plan(iss_rotation, GustoConfig(trust_region_init=0.05))
+    assert any(h.reason == "trust_region" for h in plan(iss_rotation, GustoConfig(
+        trust_region_init=0.05, lazy_trust_region=False)).history) or small.history[0].step <= 0.05 * 1.01
