@@ -13,6 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
+from pathlib import Path
 
 from planner_scp.core.errors import ProblemError
 from planner_scp.files.yaml_load import parse_assignment
@@ -24,6 +25,7 @@ PLUGIN_GROUP = "planner_scp.cli"
 
 def _cmd_solve(args: argparse.Namespace) -> int:
     from planner_scp.files.problem_file import load_problem, problem_from_dict
+    from planner_scp.files.solution import load_trajectory
     from planner_scp.scp.config import GustoConfig
     from planner_scp.scp.gusto import plan
 
@@ -36,7 +38,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             data["horizon_s"] = args.horizon
         problem = problem_from_dict(data)
     config = GustoConfig().with_overrides(dict(args.set or []), field_prefix="--set")
-    result = plan(problem, config, initial_guess=args.initial_guess)
+    guess = args.initial_guess
+    if guess.endswith(".json") or Path(guess).is_file():  # a solution file: start from its trajectory
+        guess = load_trajectory(guess)
+    result = plan(problem, config, initial_guess=guess)
     if args.output:
         result.save(args.output)
     print(f"{result.status.value}: {result.message}; cost {result.cost:.6g}, {result.scp_iterations} SCP / "
@@ -51,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="solve one problem file and write the solution file")
     solve.add_argument("problem", help="problem file (YAML or JSON)")
     solve.add_argument("-o", "--output", help="solution file (JSON) to write")
-    solve.add_argument("--initial-guess", default="cold", help="cold | nn | nn_set | auto | geometric (default: cold)")
+    solve.add_argument("--initial-guess", default="cold",
+                       help="cold | nn | nn_set | auto | geometric | a solution file (JSON) on any grid (default: cold)")
     solve.add_argument("--num-knots", type=int, help="override the problem's N")
     solve.add_argument("--horizon", type=float, help="override the problem's horizon (s)")
     solve.add_argument("--set", action="append", type=parse_assignment, metavar="NAME=VALUE",

@@ -47,3 +47,21 @@ def test_invalid_input_is_one_line_without_traceback(tmp_path):
     assert proc.returncode == 2 and "--set.max_iterations" in proc.stderr and "integer" in proc.stderr
     proc = _cli("solve", str(tmp_path / "nope.yaml"))
     assert proc.returncode == 2 and "cannot read" in proc.stderr
+
+
+def test_a_problem_re_solved_from_its_own_solution_file_needs_one_qp(tmp_path):
+    """`--initial-guess SOLUTION.json`: the round trip converges at once; another N resamples the file."""
+    out = tmp_path / "sol.json"
+    assert _cli("solve", "config/problems/iss_obstacle.yaml", "-o", str(out)).returncode == 0
+    cold = json.loads(out.read_text())
+    again = tmp_path / "again.json"
+    proc = _cli("solve", "config/problems/iss_obstacle.yaml", "--initial-guess", str(out), "-o", str(again))
+    assert proc.returncode == 0, proc.stderr
+    warm = json.loads(again.read_text())
+    assert warm["initial_guess"] == "given" and warm["scp_iterations"] <= 2
+    assert warm["qp_iterations"] <= max(0.1 * cold["qp_iterations"], 150)
+    assert abs(warm["cost"] - cold["cost"]) <= 0.01 * cold["cost"]
+    finer = _cli("solve", "config/problems/iss_obstacle.yaml", "--initial-guess", str(out), "--num-knots", "120")
+    assert finer.returncode == 0 and finer.stdout.startswith("solved:"), finer.stderr
+    missing = _cli("solve", "config/problems/iss_obstacle.yaml", "--initial-guess", str(tmp_path / "none.json"))
+    assert missing.returncode == 2 and "initial_guess" in missing.stderr and "Traceback" not in missing.stderr

@@ -29,6 +29,8 @@ def test_shipped_model_files_are_plain_tensors_and_documented():
 
 def test_nn_guess_fits_any_grid_and_converges():
     from planner_scp.core.quaternion import angle_between
+    from planner_scp.guesses.consistency import dynamics_defect
+    from planner_scp.guesses.resolve import resolve_guess
     from planner_scp.learning.runtime.warm_start import load_cached, nn_guess
     from planner_scp.scp.gusto import plan
 
@@ -42,12 +44,16 @@ def test_nn_guess_fits_any_grid_and_converges():
             from dataclasses import replace
 
             p = replace(p, horizon_s=horizon)
-        guess = nn_guess(p)
-        assert guess.x.shape == (n + 1, 13) and guess.u.shape == (n, 6) and np.allclose(guess.t, p.times)
+        raw = nn_guess(p)
+        assert raw.x.shape == (n + 1, 13) and raw.u.shape == (n, 6) and np.allclose(raw.t, p.times)
+        guess, kind = resolve_guess("nn", p)  # what reaches the solver: the guess path's output
+        assert kind == "nn"
         assert np.allclose(guess.x[0], p.start.as_vector())
-        assert np.allclose(guess.x[-1, 0:3], p.goal.position) and np.allclose(guess.x[-1, 3:6], 0)
-        assert float(angle_between(guess.x[-1, 6:10], p.goal.orientation)) < 1e-9
-        assert np.allclose(np.linalg.norm(guess.x[:, 6:10], axis=1), 1.0)
+        assert dynamics_defect(p, guess) <= 1e-8 < dynamics_defect(p, raw)
+        assert np.linalg.norm(guess.x[-1, 0:3] - p.goal.position) <= p.goal_position_tolerance
+        assert np.allclose(guess.x[-1, 3:6], 0, atol=1e-9) and np.allclose(guess.x[-1, 10:13], 0, atol=1e-9)
+        assert float(angle_between(guess.x[-1, 6:10], p.goal.orientation)) <= p.goal_attitude_tolerance
+        assert np.allclose(np.linalg.norm(guess.x[:, 6:10], axis=1), 1.0, atol=1e-6)
         result = plan(p, initial_guess="nn")
         assert result.initial_guess == "nn" and result.solved, result.message
     # speed is a benchmark (bench/learning/inference_bench.py, the 2 ms budget), not a timed assert;

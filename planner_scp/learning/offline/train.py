@@ -35,7 +35,6 @@ from planner_scp.learning.offline.dataset import Dataset, load
 from planner_scp.learning.runtime import polyfit
 from planner_scp.learning.runtime.model import Normalisation, WarmStartMLP, WarmStartModel, network_inputs
 from planner_scp.learning.runtime.targets import PRIOR_NAME, from_normalised, prior_coefficients, to_normalised
-from planner_scp.learning.runtime.warm_start import fix_endpoints
 
 
 @dataclass(frozen=True)
@@ -107,15 +106,12 @@ def _mse(model: WarmStartModel, x: torch.Tensor, y: torch.Tensor) -> float:
 def trajectory_errors(data: Dataset, coeffs: np.ndarray) -> dict[str, float]:
     """RMS position (m) and attitude (rad) error of coefficient replays against the stored solutions.
 
-    The replay includes the warm start's endpoint fix, so this is the error of what GuSTO gets.
+    The raw replay of the predicted cubics (the guess path then makes it agree with the dynamics).
     """
     mass, inertia = robot_arrays(data)
     n = data["u"].shape[1]
     xn, un = polyfit.evaluate(coeffs, n)
     x, _ = from_normalised(xn, un, data["start"][:, 0:3], data["start_sign"], data["horizon_s"], mass, inertia)
-    goal = np.zeros((len(data), 13))
-    goal[:, 0:3], goal[:, 6:10] = data["goal"][:, 0:3], data["goal"][:, 3:7]
-    x = fix_endpoints(x, data["start"], goal)
     ref = data["x"].astype(float)
     pos = float(np.sqrt(np.mean(np.sum((x[..., 0:3] - ref[..., 0:3]) ** 2, axis=-1))))
     att = float(np.sqrt(np.mean(angle_between(normalize(x[..., 6:10]), ref[..., 6:10]) ** 2)))

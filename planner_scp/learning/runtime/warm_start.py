@@ -7,11 +7,10 @@ Steps (paper Algorithm 2, online part), for any N and horizon T:
 2. evaluate the 19 cubics at the plan's knots (states) and interval midpoints (controls);
 3. undo the target units (:mod:`planner_scp.learning.runtime.targets`) with *this* problem's T, mass,
    inertia and start position, so a longer horizon gives a slower replay of the same path;
-4. fix the endpoints: add the linear blend ``(1 - tau) e0 + tau e1`` of the endpoint errors so
-   the guess starts exactly at the start state and ends at the goal pose with zero velocity and
-   rate (the goal quaternion sign nearest the prediction), renormalise every quaternion;
-5. planar environments: zero the out-of-plane components; clip speeds, rates, forces and
-   moments to the limits (the QP's bounds), so the first QP's warm start is inside its box.
+4. hand it to the solver: like every guess it then goes through the guess path
+   (:mod:`planner_scp.guesses.consistency`), which moves it as little as possible onto the discrete
+   dynamics from the start state, ending in the goal set at rest (a blend of the endpoint errors
+   would move positions without velocities, and the guess would disagree with the dynamics).
 
 The shipped model (``planner_scp/models/default.pt`` + ``.json``) is loaded on first use and
 cached; ``PLANNER_SCP_WARM_START_MODEL`` names another prefix. Any model file may be either
@@ -36,7 +35,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner_scp.core.dynamics import NU, NX, Q, R, V, W
+from planner_scp.core.dynamics import NU, Q
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import normalize
 from planner_scp.core.trajectory import Trajectory
@@ -116,49 +115,16 @@ def preload(kind: str, model_path: str | Path | None = None) -> None:
         default_detector()
 
 
-def fix_endpoints(x: np.ndarray, x_start: np.ndarray, x_goal: np.ndarray) -> np.ndarray:
-    """Blend the endpoint errors away linearly in tau and renormalise quaternions (vectorised).
-
-    ``x`` (..., N+1, 13); ``x_start``/``x_goal`` (..., 13). The goal quaternion takes the sign
-    nearest the prediction's last knot (q and -q are one attitude; the QP's terminal constraint
-    accepts both), and the prediction follows the sign of the start quaternion.
-    """
-    x = np.array(x, dtype=float)
-    x0, x1 = np.array(x_start, dtype=float), np.array(x_goal, dtype=float)
-    flip0 = np.sum(x[..., 0, Q] * x0[..., Q], axis=-1) < 0
-    x[..., Q] *= np.where(flip0, -1.0, 1.0)[..., None, None]
-    flip1 = np.sum(x[..., -1, Q] * x1[..., Q], axis=-1) < 0
-    x1[..., Q] *= np.where(flip1, -1.0, 1.0)[..., None]
-    tau = np.linspace(0.0, 1.0, x.shape[-2])[:, None]
-    x = x + (1.0 - tau) * (x0 - x[..., 0, :])[..., None, :] + tau * (x1 - x[..., -1, :])[..., None, :]
-    x[..., Q] = normalize(x[..., Q])
-    return x
-
-
 def trajectory_from_coefficients(problem: PlanProblem, coeffs: np.ndarray, start_sign: float) -> Trajectory:
-    """Steps 2-5 of the module docstring: coefficients (76,) in target units -> a guess on the plan's grid."""
+    """Steps 2-3 of the module docstring: coefficients (76,) in target units -> the predicted trajectory
+    on the plan's grid, as predicted (the guess path of :mod:`planner_scp.guesses.consistency` then makes
+    it agree with the dynamics and end in the goal set, as for every guess)."""
     n = problem.num_knots
     xn, un = polyfit.evaluate(coeffs, n)
     robot = problem.robot
     x, u = from_normalised(xn, un, problem.start.position, start_sign, problem.horizon_s, robot.mass, robot.inertia)
-    x0 = problem.start.as_vector()
-    x1 = np.zeros(NX)
-    x1[R] = problem.goal.position
-    x1[Q] = problem.goal.orientation
-    x = fix_endpoints(x, x0, x1)
-    lim = problem.limits
-    if problem.environment.planar:
-        x[1:, 2] = problem.environment.plane_z
-        x[1:, [5, 6, 7, 10, 11]] = 0.0
-        x[1:, Q] = normalize(x[1:, Q])
-        u[:, [2, 3, 4]] = 0.0
-    for block, limit, target in ((V, lim.v_max, x[1:]), (W, lim.w_max, x[1:])):
-        norm = np.linalg.norm(target[:, block], axis=1, keepdims=True)
-        target[:, block] *= np.minimum(1.0, limit / np.maximum(norm, 1e-12))
-    for block, limit in ((slice(0, 3), lim.f_max), (slice(3, 6), lim.m_max)):
-        norm = np.linalg.norm(u[:, block], axis=1, keepdims=True)
-        u[:, block] *= np.minimum(1.0, limit / np.maximum(norm, 1e-12))
-    x[0] = x0
+    x[0] = problem.start.as_vector()
+    x[:, Q] = normalize(x[:, Q])
     return Trajectory(t=problem.times, x=x, u=u.reshape(n, NU))
 
 
