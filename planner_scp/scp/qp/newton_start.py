@@ -41,6 +41,10 @@ PROXIMAL = 1e-6
 REGULARISATION = 1e-9
 #: most dual active-set steps of one start
 NEWTON_STEPS = 60
+#: a start whose largest violation is still above PROGRESS_SHARE of its first after PROGRESS_STEPS
+#: steps is given up (where it converges, the violation falls by a factor of ten within a few steps)
+PROGRESS_STEPS = 15
+PROGRESS_SHARE = 0.25
 #: previous multipliers smaller than this (relative to the largest) do not mark a row as active
 HINT_TOL = 1e-3
 
@@ -73,6 +77,7 @@ class DualActiveSet:
         self.y = np.zeros(a.shape[0])
         self.pending: tuple[int, int] | None = None  # a row whose multiplier is being raised: (row, side)
         self.adds = 0
+        self.violation = 0.0  # the largest violation most_violated saw
 
     def held(self) -> np.ndarray:
         return np.flatnonzero(self.side != 0)
@@ -119,14 +124,15 @@ class DualActiveSet:
 
     def most_violated(self, tol: Tolerance) -> tuple[int, int] | None:
         """The free row violated most (by more than ``VIOLATION_SHARE`` of OSQP's primal tolerance) and the
-        bound it violates (+1 upper, -1 lower), or None."""
+        bound it violates (+1 upper, -1 lower), or None. Keeps the violation in ``self.violation``."""
         az = self.a @ self.z
         margin = VIOLATION_SHARE * (tol.eps_abs + tol.eps_rel * np.abs(az))
         free = self.side == 0
         over = np.where(free, az - self.hi - margin, 0.0)
         under = np.where(free, self.lo - margin - az, 0.0)
         io, iu = int(np.argmax(over)), int(np.argmax(under))
-        if max(over[io], under[iu]) <= 0.0:
+        self.violation = max(float(over[io]), float(under[iu]), 0.0)
+        if self.violation <= 0.0:
             return None
         return (io, 1) if over[io] >= under[iu] else (iu, -1)
 
@@ -212,12 +218,15 @@ def newton_start(layout: QPLayout, values: QPValues, z0: np.ndarray, tol: Tolera
         if not wrong.size:
             break
         das.side[wrong] = 0
-    steps, converged = 0, False
+    steps, converged, first = 0, False, None
     while steps < max_steps:
         nxt = das.pending or das.most_violated(tol)
         if nxt is None:
             converged = True
             break
+        first = das.violation if first is None else first
+        if steps >= PROGRESS_STEPS and das.violation > PROGRESS_SHARE * first:
+            break  # not on its way: a saturated run of knots, one step per knot (see the module docstring)
         steps += 1
         if not das.step(*nxt):
             break
