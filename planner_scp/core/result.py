@@ -52,6 +52,7 @@ class PlanResult:
     cost: float = math.nan
     scp_iterations: int = 0
     qp_iterations: int = 0
+    newton_steps: int = 0  # dual active-set steps of the Newton starts (scp.qp.newton_start), beside OSQP's
     solve_time_s: float = 0.0
     qp_time_s: float = 0.0  # wall time inside OSQP calls
     initial_guess: str = ""
@@ -89,6 +90,7 @@ class PlanResult:
             "cost": self.cost,
             "scp_iterations": self.scp_iterations,
             "qp_iterations": self.qp_iterations,
+            "newton_steps": self.newton_steps,
             "solve_time_s": self.solve_time_s,
             "solve_time_split_s": {"qp_solver": self.qp_time_s, "python": self.overhead_time_s},
             "initial_guess": self.initial_guess,

@@ -131,6 +131,7 @@ class _LoopState:
     cost_ref: float = math.nan
     x_before: np.ndarray | None = None  # the accepted iterate before x_ref: a 2-cycle returns to it
     qp_start: str = ""  # where ADMM begins the next QP (subproblem.warm_start_from / update)
+    newton_steps: int = 0  # Newton-start steps of subproblems this plan has replaced
     accepted_any: bool = False
     converged: bool = False
     status: PlanStatus = PlanStatus.MAX_ITERATIONS
@@ -186,6 +187,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             # stays inside the trust region: from here on the rows are in (see GustoConfig.lazy_trust_region)
             st.qp_time += sol.osqp_time_s
             res.qp_iterations += sol.iterations
+            st.newton_steps += qp.newton_steps
             qp = _with_trust_rows(problem, cfg, st, sol)
             sol = qp.solve()
         st.qp_time += sol.osqp_time_s
@@ -226,6 +228,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
         else:
             qp.update_weights(st.delta, st.omega, st.lin)
             st.qp_start = "kept"
+    res.newton_steps = st.newton_steps + qp.newton_steps
     return _finish(problem, cfg, st, res, t_start)
 
 

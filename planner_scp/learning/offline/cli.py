@@ -70,6 +70,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+#: exit status of an evaluation whose rows beat the oracle (its files are written)
+EVALUATION_ERROR = 3
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from planner_scp.learning.offline.evaluate import EvalConfig, evaluate
     config = EvalConfig(environments=tuple(args.env or ("iss", "granite")),
@@ -82,6 +86,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     report = evaluate(args.output, config, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet,
                       report_only=args.report_only)
     print(report.markdown)
+    violations = report.summary.get("oracle_check") or []
+    if violations:  # the rows and the report are written; the run itself is not to be trusted
+        rows = "; ".join(f"{v['group']} {v['method']}" for v in violations)
+        print(f"planner-scp evaluate: evaluation error: rows beat the oracle ({rows}): the measuring path loses "
+              f"information (rows and report kept in {args.output})", file=sys.stderr)
+        return EVALUATION_ERROR
     return 0
 
 

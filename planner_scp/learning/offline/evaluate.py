@@ -64,7 +64,7 @@ from planner_scp.learning.offline.sampler import CATEGORIES, HARD_CATEGORIES, HA
 METHODS = ("cold", "cold_flight", "warm", "warm_primal", "prior", "fit", "oracle", "auto", "nn_set")
 #: solver flags of the ablation methods, on top of the evaluation's solver settings
 ABLATIONS = {"cold_flight": {"dual_warm_start": False, "dual_restart": False}, "warm_primal": {"dual_warm_start": False}}
-METRICS = ("cost", "scp_iterations", "qp_iterations", "solve_time_s")
+METRICS = ("cost", "scp_iterations", "qp_iterations", "newton_steps", "solve_time_s")
 #: the paper's flight Table I (cold -> warm), for the report
 PAPER_TABLE_I = {
     "TransOnly": {"cost": (0.6311, 0.6326), "qp_iterations": (2096, 2357), "solve_time_s": (8.3, 8.9)},
@@ -133,6 +133,7 @@ def _run(problem, config, guess) -> dict[str, Any]:
     res = plan(problem, config, initial_guess=guess)
     return {"status": res.status.value, "cost": float(res.cost) if math.isfinite(res.cost) else None,
             "scp_iterations": res.scp_iterations, "qp_iterations": res.qp_iterations,
+            "newton_steps": res.newton_steps,
             "first_qp_iterations": res.history[0].qp_iterations if res.history else 0,
             "solve_time_s": res.solve_time_s, "qp_time_s": res.qp_time_s, "guess": res.initial_guess}, res
 
@@ -220,8 +221,8 @@ def _wilson(k: int, n: int) -> tuple[float, float]:
 
 
 def _values(rows: list[dict], method: str, metric: str) -> np.ndarray:
-    return np.array([r[method][metric] if r.get(method) and r[method][metric] is not None else np.nan for r in rows],
-                    dtype=float)
+    return np.array([r[method][metric] if r.get(method) and r[method].get(metric) is not None else np.nan
+                     for r in rows], dtype=float)
 
 
 def _solved(rows: list[dict], method: str) -> np.ndarray:
@@ -323,7 +324,35 @@ def summarise(rows: list[dict], config: EvalConfig) -> dict[str, Any]:
                 groups[f"{env}/{cat}"] = describe(sel, config.bootstrap)
         if sum(f"{env}/{cat}" in groups for env in envs) > 1:  # pooled only where several environments have it
             groups[f"all/{cat}"] = describe([r for r in rows if r["category"] == cat], config.bootstrap)
-    return {"groups": groups, "bar": bar_verdicts(groups), "auto_bar": auto_bar_verdicts(groups)}
+    return {"groups": groups, "bar": bar_verdicts(groups), "auto_bar": auto_bar_verdicts(groups),
+            "oracle_check": oracle_check(rows)}
+
+
+def oracle_check(rows: list[dict]) -> list[dict[str, Any]]:
+    """Rows that beat the oracle: an evaluation error, not a result.
+
+    The oracle starts from each problem's own converged solution, which the guess path hands to the
+    solver unchanged, so no guess can need fewer QP iterations on average; a method that does shows a
+    fault in the measuring path (a guess path that loses information, a solver setting that differs
+    between rows), and every figure of the run is suspect. Compared per environment and category on the
+    instances both ran.
+    """
+    out = []
+    for env in sorted({r["environment"] for r in rows}):
+        for cat in sorted({r["category"] for r in rows if r["environment"] == env}):
+            sel = [r for r in rows if r["environment"] == env and r["category"] == cat and r.get("oracle")]
+            for method in METHODS:
+                if method == "oracle":
+                    continue
+                both = [r for r in sel if r.get(method)]
+                if not both:
+                    continue
+                oracle = float(np.mean([r["oracle"]["qp_iterations"] for r in both]))
+                other = float(np.mean([r[method]["qp_iterations"] for r in both]))
+                if other < oracle:
+                    out.append({"group": f"{env}/{cat}", "method": method, "instances": len(both),
+                                "mean_qp_iterations": other, "oracle_mean_qp_iterations": oracle})
+    return out
 
 
 def bar_verdicts(groups: dict[str, Any]) -> dict[str, Any]:
@@ -397,14 +426,16 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
              f"solver settings {json.dumps(config.solver) if config.solver else 'default GustoConfig'}; "
              "cost and iterations are means (medians in brackets); cost over instances both cold and the method "
              "solved. Run time is wall time per plan on a shared 2-core machine (indicative)."), "",
-             "| group | method | solved | cost | SCP iterations | QP iterations | run time (s) | first-SCP QP share |",
-             "|---|---|---|---|---|---|---|---|"]
+             ("| group | method | solved | cost | SCP iterations | QP iterations | Newton steps | run time (s) | "
+              "first-SCP QP share |"),
+             "|---|---|---|---|---|---|---|---|---|"]
     for key, d in g.items():
         for method, m in d["methods"].items():
             lines.append(f"| {key} | {method} | {m['solved']}/{m['runs']} | {m['cost']['mean']:.4g} "
                          f"({m['cost']['median']:.4g}) | {m['scp_iterations']['mean']:.2f} "
                          f"({_fmt(m['scp_iterations']['median'])}) | {_fmt(m['qp_iterations']['mean'])} "
-                         f"({_fmt(m['qp_iterations']['median'])}) | {m['solve_time_s']['mean']:.3f} "
+                         f"({_fmt(m['qp_iterations']['median'])}) | {_fmt(m['newton_steps']['mean'], 1)} | "
+                         f"{m['solve_time_s']['mean']:.3f} "
                          f"({m['solve_time_s']['median']:.3f}) | {m['first_scp_iteration_qp_share']:.0%} |")
     lines += ["", ("**Reduction vs cold (QP iterations)**, over the instances the baseline solved (the column 'all' "
               "includes the ones it failed): reduction of the mean with paired-bootstrap 95 % CI; "
@@ -442,6 +473,12 @@ def markdown(summary: dict[str, Any], config: EvalConfig, meta: dict[str, Any]) 
             lines.append(f"| {key} | {b['qp_reduction']:.1%} | >= {b['required']:.0%} | {b['cost_change']:+.2%} | "
                          f"{'pass' if b['pass'] else 'FAIL'} | {flight_text} |")
     lines += _auto_section(summary)
+    violations = summary.get("oracle_check") or []
+    lines += ["", ("**Oracle check**: the oracle (each problem's own converged solution as the guess) must need the "
+              "fewest QP iterations of every group; " + ("it does in every group." if not violations else
+              "EVALUATION ERROR, these rows beat it: " + "; ".join(
+                  f"{v['group']} {v['method']} {v['mean_qp_iterations']:.1f} < {v['oracle_mean_qp_iterations']:.1f}"
+                  for v in violations) + "."))]
     lines += ["", "Paper (flight, N = 800, Table I, cold -> warm): " + "; ".join(
         f"{cat} QP {v['qp_iterations'][0]} -> {v['qp_iterations'][1]}, cost {v['cost'][0]} -> {v['cost'][1]}"
         for cat, v in PAPER_TABLE_I.items()) + "."]
@@ -534,7 +571,8 @@ def _solver_dirty() -> bool | None:
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
     cols = ["environment", "category", "index", "horizon_s", "guess_time_s"]
-    fields_ = ["status", "cost", "scp_iterations", "qp_iterations", "first_qp_iterations", "solve_time_s", "guess"]
+    fields_ = ["status", "cost", "scp_iterations", "qp_iterations", "newton_steps", "first_qp_iterations",
+               "solve_time_s", "guess"]
     header = cols + [f"{m}_{f}" for m in METHODS for f in fields_]
     with atomic_open(path, "w", newline="") as fh:
         w = csv.writer(fh)

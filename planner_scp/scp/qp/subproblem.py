@@ -42,6 +42,8 @@ class ConvexSubproblem:
         self.tolerance = Tolerance(osqp_settings["eps_abs"], osqp_settings["eps_rel"], osqp_settings["rho"])
         self._last_z: np.ndarray | None = None  # scaled solution of the last solve
         self._last_y: np.ndarray | None = None  # ...and its multipliers
+        #: dual active-set steps of every Newton start computed for this plan (chosen or not)
+        self.newton_steps = 0
 
     @property
     def cost_scale(self) -> float:
@@ -145,8 +147,12 @@ class ConvexSubproblem:
         return duals.estimate_duals(self.layout, self.values, z)
 
     def newton_start(self, z: np.ndarray, hint: np.ndarray | None = None) -> NewtonStart | None:
-        """:func:`planner_scp.scp.qp.newton_start.newton_start` for this QP."""
-        return newton_start(self.layout, self.values, z, self.tolerance, hint)
+        """:func:`planner_scp.scp.qp.newton_start.newton_start` for this QP (its steps are counted in
+        ``newton_steps``)."""
+        start = newton_start(self.layout, self.values, z, self.tolerance, hint)
+        if start is not None:
+            self.newton_steps += start.steps
+        return start
 
     # ------------------------------------------------------------------ solve
     def solve(self) -> QPSolution:
