@@ -21,6 +21,7 @@ import argparse
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -84,6 +85,10 @@ def spin_node(prog: str, make: Callable[[Any], Any], ros_args: Sequence[str], pa
     try:
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)
+        drain = getattr(node, "quiet", None)  # the recorder: take what is still queued before closing the bag
+        deadline = time.monotonic() + 5.0
+        while drain is not None and not drain() and context.ok() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -173,6 +173,10 @@ class RecorderNode(Node):
         with self._lock:
             self._subs[name] = sub
 
+    def quiet(self, quiet_s: float = 0.3) -> bool:
+        """Whether no message has arrived for ``quiet_s`` (what is queued has been written)."""
+        return time.monotonic() - self._last_message > quiet_s
+
     def wait_quiet(self, quiet_s: float = 0.3, timeout_s: float = 5.0) -> bool:
         """Block until no message has arrived for ``quiet_s`` (the queues are drained); False on timeout.
 

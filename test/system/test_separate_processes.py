@@ -115,5 +115,5 @@ def test_separate_processes_fly_a_move_into_a_bag(tmp_path):
     assert np.all(np.diff(clock) > 0)
     expected = (clock[-1] - clock[0]) * CLOCK_HZ + 1
     assert len(clock) >= 50 and abs(len(clock) - expected) <= 0.02 * expected + 1, (len(clock), expected)
-    last = bag["/loc/truth/pose"][-1].pose.position
+    last = max(bag["/loc/truth/pose"], key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec)).pose.position
     assert np.linalg.norm(np.subtract([last.x, last.y, last.z], GOAL[0])) < 0.1  # it flew there
