@@ -27,6 +27,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-osqp-pip</exec_depend>
+  <exec_depend>python3-qdldl-pip</exec_depend>
   <exec_depend>python3-torch-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>

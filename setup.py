@@ -35,6 +35,7 @@ setup(
         "numpy",
         "scipy",
         "osqp>=1.0",
+        "qdldl",
         "mcap",
         "rosbags",
         "pyyaml",

@@ -1,10 +1,36 @@
-"""Bordered KKT systems: the equality start's linear algebra, one sparse factorisation per plan."""
+"""Bordered KKT systems: the Newton start's linear algebra, few sparse factorisations per plan.
+
+The systems are quasi-definite (a positive diagonal Hessian block, a negative regularisation block), so
+they have an LDL^T factorisation without pivoting: QDLDL's (the factorisation OSQP itself uses), whose
+triangular solves are several times faster than SciPy's SuperLU on them; the iterative refinement the
+solves do anyway removes what the missing pivoting costs in accuracy.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+import qdldl
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+
+class _QdldlFactor:
+    """QDLDL's factorisation with ``solve(vector)`` (SuperLU's interface)."""
+
+    def __init__(self, matrix: sp.csc_matrix) -> None:
+        self._solver = qdldl.Solver(sp.triu(matrix, format="csc"))
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        return self._solver.solve(np.ascontiguousarray(rhs, dtype=float))
+
+
+def factorise(matrix: sp.csc_matrix):
+    """An LDL^T (QDLDL) or, where that fails, an LU (SuperLU) factorisation of a KKT matrix; raises
+    RuntimeError if the matrix is singular."""
+    try:
+        return _QdldlFactor(matrix)
+    except (ValueError, RuntimeError):
+        return spla.splu(matrix)
 
 
 def kkt_matrix(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: float) -> sp.csc_matrix:
@@ -65,18 +91,36 @@ class HeldRowKKT:
     def _factorise(self, rows: np.ndarray) -> None:
         self.base = rows
         self.matrix = kkt_matrix(self.hessian, self.a[rows], self.reg)
-        self.lu = spla.splu(self.matrix)
+        self.lu = factorise(self.matrix)
         self.position = np.full(self.a.shape[0], -1)
         self.position[rows] = np.arange(rows.size)
         self._solved: dict[tuple[str, int], np.ndarray] = {}
 
-    def _solved_column(self, key: tuple[str, int], border: sp.csc_matrix, j: int) -> np.ndarray:
-        """The factorised matrix's inverse times border column ``j`` (cached per added or dropped row:
-        successive row sets share most of their border)."""
-        col = self._solved.get(key)
+    def _border(self, added: np.ndarray, dropped: np.ndarray) -> sp.csc_matrix:
+        """The border columns: each added row of ``A`` in the primal block, a unit vector on each dropped
+        row's multiplier."""
+        a, n, size = self.a, self.n, self.n + self.base.size
+        starts, stops = a.indptr[added], a.indptr[added + 1]
+        lengths = np.concatenate([stops - starts, np.ones(dropped.size, dtype=starts.dtype)])
+        indptr = np.concatenate([[0], np.cumsum(lengths)])
+        take = np.concatenate([np.arange(b, e) for b, e in zip(starts, stops, strict=True)] or [np.zeros(0, int)])
+        indices = np.concatenate([a.indices[take], n + self.position[dropped]])
+        data = np.concatenate([a.data[take], np.ones(dropped.size)])
+        return sp.csc_matrix((data, indices, indptr), shape=(size, added.size + dropped.size))
+
+    def _solved_column(self, kind: str, row: int) -> np.ndarray:
+        """The factorised matrix's inverse times the border column of an added or dropped ``row``
+        (cached: successive row sets share most of their border)."""
+        col = self._solved.get((kind, row))
         if col is None:
-            col = self.lu.solve(border[:, j].toarray().ravel())
-            self._solved[key] = col
+            rhs = np.zeros(self.n + self.base.size)
+            if kind == "add":
+                span = slice(self.a.indptr[row], self.a.indptr[row + 1])
+                rhs[self.a.indices[span]] = self.a.data[span]
+            else:
+                rhs[self.n + self.position[row]] = 1.0
+            col = self.lu.solve(rhs)
+            self._solved[(kind, row)] = col
         return col
 
     def solve(self, rows: np.ndarray, r_primal: np.ndarray, target: np.ndarray,
@@ -108,27 +152,26 @@ class HeldRowKKT:
                 sol = sol + self.lu.solve(r0 - unregularised(sol))
             return sol[:n], sol[n:]
         k = added.size + dropped.size
-        top = self.a[added].T.tocsc()  # the added rows' columns in the primal block
-        unit = sp.csc_matrix((np.ones(dropped.size), (n + self.position[dropped], np.arange(dropped.size))),
-                             shape=(n + m0, dropped.size))
-        border = sp.hstack([sp.vstack([top, sp.csc_matrix((m0, added.size))]), unit], format="csc")
-        solved_border = np.column_stack([self._solved_column(("add", r), border, j) for j, r in enumerate(added)]
-                                        + [self._solved_column(("drop", r), border, added.size + j)
-                                           for j, r in enumerate(dropped)])
+        border = self._border(added, dropped)
+        columns = [self._solved_column("add", int(r)) for r in added] + [self._solved_column("drop", int(r))
+                                                                          for r in dropped]
         corner = np.zeros(k)
         corner[:added.size] = -self.reg
         r_border = np.zeros(k)
         r_border[:added.size] = target[~in_base]
-        schur = np.diag(corner) - (border.T @ solved_border)
+        border_t = border.T.tocsr()
+        schur = np.diag(corner) - np.column_stack([border_t @ col for col in columns])
 
         def bordered(r_a: np.ndarray, r_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             w0 = self.lu.solve(r_a)
-            v = np.linalg.solve(schur, r_b - border.T @ w0)
-            return w0 - solved_border @ v, v
+            v = np.linalg.solve(schur, r_b - border_t @ w0)
+            for col, vj in zip(columns, v, strict=True):  # w0 - solved_border @ v without stacking the border
+                w0 -= vj * col
+            return w0, v
 
         w, v = bordered(r0, r_border)
         for _ in range(refinement):
-            dw, dv = bordered(r0 - unregularised(w) - border @ v, r_border - border.T @ w)
+            dw, dv = bordered(r0 - unregularised(w) - border @ v, r_border - border_t @ w)
             w, v = w + dw, v + dv
         y = np.empty(rows.size)
         y[in_base] = w[n + self.position[rows[in_base]]]
