@@ -6,7 +6,10 @@ uniform over SO(3) (planar environments: uniform yaw), velocities zero. Categori
 * ``TransOnly``      goal attitude = start attitude, no obstacle;
 * ``Trans+RotOnly``  independent attitudes, no obstacle;
 * ``Obs_Seen``       one axis-aligned box, size uniform in the environment's training range,
-                     centre within ``obstacle_offset_max`` of the workspace origin;
+                     centre within ``obstacle_offset_max`` of the workspace origin; in half of the
+                     problems (``SEEN_ON_PATH_SHARE``) placed across the start-goal segment, where the
+                     start and goal pass the origin's neighbourhood (the ISS session's obstacle legs:
+                     a box a robot must go around, not one it passes by);
 * ``Obs_OOD``        evaluation only: a box 1.3-1.8x larger than the largest training size, or
                      centred 1-1.6x ``obstacle_offset_max`` away from the origin;
 * ``Obs_Multi``      two or three boxes of the training size range (for the obstacle-set model,
@@ -42,6 +45,8 @@ from planner_scp.core.quaternion import yaw_quaternion
 from planner_scp.files.environment import load_environment
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
+#: share of the Obs_Seen problems whose box is drawn across the straight start-goal segment
+SEEN_ON_PATH_SHARE = 0.5
 TRAIN_CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen")
 #: categories beyond the paper's (training data for the obstacle-set model)
 EXTRA_CATEGORIES = ("Obs_Multi",)
@@ -94,6 +99,24 @@ def _obstacle(env: Environment, rng: np.random.Generator, ood: bool) -> Box:
     return Box(center - size / 2, center + size / 2)
 
 
+def _path_obstacle(env: Environment, rng: np.random.Generator, p0: np.ndarray, p1: np.ndarray) -> Box | None:
+    """A training-size box across the start-goal segment (``Obs_Seen``'s on-path half): centre at 30-70 %
+    of the way, offset N(0, 5 cm) per axis; None where that centre is beyond ``obstacle_offset_max`` of
+    the sampling origin (the box then is placed as the other half's are)."""
+    s = env.sampling
+    smin, smax = np.asarray(s["obstacle_size_min"], float), np.asarray(s["obstacle_size_max"], float)
+    size = rng.uniform(smin, smax)
+    center = p0 + rng.uniform(0.3, 0.7) * (p1 - p0) + rng.normal(scale=0.05, size=3)
+    origin = np.asarray(s["origin"], float)
+    if env.planar:
+        center[2] = origin[2]
+        size[2] = smax[2]
+    if np.linalg.norm(center - origin) > float(s["obstacle_offset_max"]):
+        return None
+    center = np.clip(center, env.keep_in.lo + size / 2, env.keep_in.hi - size / 2)
+    return Box(center - size / 2, center + size / 2)
+
+
 def _line_obstacle(env: Environment, rng: np.random.Generator, p0: np.ndarray, p1: np.ndarray, j: int) -> Box:
     """A training-size box near the start-goal segment (``Obs_Multi``; the first one closer to it)."""
     s = env.sampling
@@ -132,7 +155,11 @@ def sample_problem(env: Environment | str, category: str, seed: int, index: int,
             obstacles = [_line_obstacle(env, rng, p0, p1, j) if rng.uniform() < 0.5 else _obstacle(env, rng, ood=False)
                          for j in range(int(rng.integers(2, 4)))]
         elif category.startswith("Obs"):
-            obstacles = [_obstacle(env, rng, ood=category == "Obs_OOD")]
+            if category == "Obs_Seen" and rng.uniform() < SEEN_ON_PATH_SHARE:
+                box = _path_obstacle(env, rng, p0, p1)
+                obstacles = [box if box is not None else _obstacle(env, rng, ood=False)]
+            else:
+                obstacles = [_obstacle(env, rng, ood=category == "Obs_OOD")]
         try:
             problem = PlanProblem.create(env, State(p0, q0), State(p1, q1), obstacles, num_knots=num_knots,
                                          robot_radius=radius, name=f"{env.name}-{category}-{seed}-{index}")
