@@ -36,4 +36,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--bag-root", default=None, help="where the run's bag goes (default: the mission's bag_root)")
     m.add_argument("--only", default=None, help="comma-separated trajectory ids to fly (default: all)")
     m.add_argument("--report", default=None, help="also write the post-flight report into this directory")
+    m.add_argument("--real-time-factor", type=float, default=None,
+                   help="sim time per wall time (default: the mission file's real_time_factor, else 10)")
     m.set_defaults(func=_cmd_mission)

@@ -1,7 +1,7 @@
 """Mission files: the scripted test session (the paper's CONOPS), schema and validation.
 
 A mission is: undock (dock -> undock pose), move to HOME, then a list of trajectories, each a
-round trip HOME -> waypoints... -> HOME flown once per mode (cold, then warm), with virtual
+round trip HOME -> waypoints... -> HOME flown once per mode (cold, warm, auto), with virtual
 keep-out boxes and per-trajectory planner overrides. Everything is validated before anything
 flies: unknown keys, missing poses, non-finite numbers, non-unit quaternions, poses outside the
 keep-in zone or inside a virtual obstacle are :class:`MissionError` naming the field
@@ -15,7 +15,10 @@ Schema (YAML)::
     dock:   {position: [x,y,z], orientation: [qx,qy,qz,qw]}   # where the robot starts
     undock: {position, orientation}  # first pose out of the dock
     home:   {position, orientation}
-    modes: {cold: cold, warm: nn}    # initial guess used for each mode (warm may be nn | nn_set | auto | geometric)
+    modes: {cold: cold, warm: nn, auto: auto}   # the modes flown, in this order, and each one's initial guess
+                                     # (cold | nn | nn_set | auto | geometric); default {cold: cold, warm: nn}
+    real_time_factor: 10             # sim time per wall time (default 10); the CLI's --real-time-factor wins
+    adapt_to_load: true              # lower the pushed iteration limits while the machine runs slow (default)
     planner: scp                     # choreographer planner for the trajectories
     fallback_planner: trapezoidal    # used to recover to HOME after an abort
     defaults: {time_step_s: 0.5, max_iterations: 15, ...}     # planner parameters for every plan
@@ -50,7 +53,9 @@ from planner_scp.files.environment import load_environment
 from planner_scp.files.mapping import read_mapping
 
 CATEGORIES = ("TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD")
-MODES = ("cold", "warm")
+#: the modes a trajectory may be flown in, in flight order: the flight's cold start, the paper's learned warm
+#: start and ours (``auto``); a mission file's ``modes`` picks which fly and with which initial guess
+MODES = ("cold", "warm", "auto")
 #: planner parameters a mission may set (names of the planner_scp node's parameters)
 PLANNER_PARAMETERS = {"time_step_s", "num_knots", "max_iterations", "osqp_max_iter", "osqp_eps_abs", "osqp_eps_rel",
                       "convergence_tolerance", "max_time", "robot_radius", "clearance", "initial_guess", "model_path"}
@@ -113,6 +118,8 @@ class Mission:
     faults: tuple[Fault, ...] = ()
     description: str = ""
     source: str = ""
+    real_time_factor: float = 10.0
+    adapt_to_load: bool = True
 
     def fault_for(self, trajectory: str, mode: str, leg: int) -> Fault | None:
         return next((f for f in self.faults if (f.trajectory, f.mode, f.leg) == (trajectory, mode, leg)), None)
@@ -180,7 +187,7 @@ def _model_path_problem(value: Any) -> str | None:
 
 def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
     top = {"name", "environment", "description", "dock", "undock", "home", "modes", "planner", "fallback_planner",
-           "defaults", "abort", "trajectories", "faults"}
+           "defaults", "abort", "trajectories", "faults", "real_time_factor", "adapt_to_load"}
     data = _keys(data, top, "", ("name", "home", "trajectories"))
     try:
         env = load_environment(str(data.get("environment", "iss")))
@@ -194,6 +201,13 @@ def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
     for mode, guess in modes.items():
         if guess not in GUESSES:
             raise MissionError(f"modes.{mode}", f"unknown initial guess '{guess}' ({' | '.join(GUESSES)})")
+    modes = {mode: modes[mode] for mode in MODES if mode in modes}  # flown in the order of MODES
+    rtf = data.get("real_time_factor", 10.0)
+    if isinstance(rtf, bool) or not isinstance(rtf, (int, float)) or not (math.isfinite(rtf) and 0 < rtf <= 100):
+        raise MissionError("real_time_factor", f"expected a number in (0, 100], got {rtf!r}")
+    adapt = data.get("adapt_to_load", True)
+    if not isinstance(adapt, bool):
+        raise MissionError("adapt_to_load", f"expected true or false, got {adapt!r}")
     abort = _keys(data.get("abort") or {}, {"on_localization_loss", "on_tolerance_violation"}, "abort")
     trajs_d = data["trajectories"]
     if not isinstance(trajs_d, Sequence) or isinstance(trajs_d, str) or not trajs_d:
@@ -233,8 +247,8 @@ def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
         if fd["type"] not in FAULT_TYPES:
             raise MissionError(f"{name}.type", f"unknown fault type (known: {', '.join(FAULT_TYPES)})")
         mode = fd.get("mode", "warm")
-        if mode not in MODES:
-            raise MissionError(f"{name}.mode", "cold | warm")
+        if mode not in modes:
+            raise MissionError(f"{name}.mode", f"not a mode this mission flies ({' | '.join(modes)})")
         position = None
         if "position" in fd:
             if fd["type"] != "hazard":
@@ -251,7 +265,8 @@ def mission_from_dict(data: Mapping[str, Any], source: str = "") -> Mission:
                    defaults=_params(data.get("defaults"), "defaults"),
                    abort_on_localization_loss=bool(abort.get("on_localization_loss", True)),
                    abort_on_tolerance_violation=bool(abort.get("on_tolerance_violation", True)),
-                   faults=tuple(faults), description=str(data.get("description", "")), source=source)
+                   faults=tuple(faults), description=str(data.get("description", "")), source=source,
+                   real_time_factor=float(rtf), adapt_to_load=adapt)
 
 
 def load_mission(path: str | Path) -> Mission:

@@ -1,4 +1,4 @@
-"""Figures in the paper's colours (cold #4C72B0, warm #DD8452, optimal #55A868), matplotlib Agg."""
+"""Figures in the paper's colours (cold #4C72B0, warm #DD8452, optimal #55A868; auto #8172B3), matplotlib Agg."""
 
 from __future__ import annotations
 
@@ -13,18 +13,21 @@ import numpy as np
 from choreographer_sim.analysis.flightlog import PathArrays
 from choreographer_sim.analysis.tables import CATEGORIES, Cell, mean_ci
 
-COLD, WARM, OPTIMAL, FLOWN = "#4C72B0", "#DD8452", "#55A868", "#555555"
+COLD, WARM, OPTIMAL, FLOWN, AUTO = "#4C72B0", "#DD8452", "#55A868", "#555555", "#8172B3"
+MODE_COLOURS = {"cold": COLD, "warm": WARM, "auto": AUTO}
 
 
 def iterations_figure(cells: dict[tuple[str, str], Cell], path: Path) -> Path:
-    """Per-category horizontal bars: mean QP iterations with one standard deviation, cold vs warm."""
+    """Per-category horizontal bars: mean QP iterations with one standard deviation, per mode flown."""
     fig, ax = plt.subplots(figsize=(6, 3.6))
     y = np.arange(len(CATEGORIES))
-    for k, (mode, colour) in enumerate((("cold", COLD), ("warm", WARM))):
+    modes = [m for m in MODE_COLOURS if any(cells.get((c, m)) and cells[(c, m)].n for c in CATEGORIES)] or ["cold"]
+    height = 0.76 / len(modes)
+    for k, mode in enumerate(modes):
         means = [cells[(c, mode)].qp_iterations for c in CATEGORIES]
         stds = [cells[(c, mode)].qp_iterations_std for c in CATEGORIES]
-        ax.barh(y + (k - 0.5) * 0.38, np.nan_to_num(means), height=0.38, xerr=np.nan_to_num(stds), color=colour,
-                label=mode, capsize=3)
+        ax.barh(y + (k - (len(modes) - 1) / 2) * height, np.nan_to_num(means), height=height,
+                xerr=np.nan_to_num(stds), color=MODE_COLOURS[mode], label=mode, capsize=3)
     ax.set_yticks(y, CATEGORIES)
     ax.invert_yaxis()
     ax.set_xlabel("OSQP iterations to converge (mean, 1 std)")
@@ -70,8 +73,8 @@ def _yaw_pitch_roll(q: np.ndarray) -> np.ndarray:
 
 def trajectory_figure(title: str, curves: dict[str, PathArrays], path: Path) -> Path:
     """Path (x-y view) plus position and attitude (roll, pitch, yaw) against time for each curve."""
-    colours = {"cold guess": COLD, "warm guess": WARM, "optimal": OPTIMAL, "flown": FLOWN}
-    styles = {"cold guess": "--", "warm guess": "--", "optimal": "-", "flown": ":"}
+    colours = {"cold guess": COLD, "warm guess": WARM, "auto guess": AUTO, "optimal": OPTIMAL, "flown": FLOWN}
+    styles = {"cold guess": "--", "warm guess": "--", "auto guess": "--", "optimal": "-", "flown": ":"}
     fig = plt.figure(figsize=(10, 6))
     ax_xy = fig.add_subplot(1, 3, 1)
     ax_p = [fig.add_subplot(3, 3, 2 + 3 * i) for i in range(3)]

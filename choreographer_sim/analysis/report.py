@@ -115,7 +115,7 @@ def analyze(bags: list[str | Path], out_dir: str | Path) -> dict:
         keyed.setdefault((p.trajectory, p.leg), {})[p.mode] = p
     for (traj, leg), modes in sorted(keyed.items()):
         curves: dict[str, PathArrays] = {}
-        for mode in ("cold", "warm"):
+        for mode in ("cold", "warm", "auto"):
             rec = modes.get(mode)
             if rec is not None:
                 g = log.guesses.get(f"{rec.bag}|{rec.goal_id}")

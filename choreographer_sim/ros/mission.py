@@ -109,12 +109,13 @@ class _Telemetry:
 class MissionRunner:
     """Flies one :class:`Mission` on a :class:`choreographer_sim.ros.system.SimSystem`."""
 
-    def __init__(self, mission: Mission, bag_root: str | Path = "bags", real_time_factor: float = 10.0,
+    def __init__(self, mission: Mission, bag_root: str | Path = "bags", real_time_factor: float | None = None,
                  domain_id: int | None = None, out: Callable[[str], None] = print, leg_timeout_s: float = 600.0,
                  quiet_nodes: bool = True):
         self.mission = mission
         self.bag_root = Path(bag_root)
-        self.real_time_factor = real_time_factor
+        self.real_time_factor = real_time_factor or mission.real_time_factor
+        self.load = LoadGauge()
         self.domain_id = domain_id
         self.out = out
         self.leg_timeout_s = leg_timeout_s
@@ -200,8 +201,7 @@ class MissionRunner:
         run_id = new_run_id(m.name)
         sim_params = {"environment": env, "initial_position": list(m.dock.position),
                       "initial_orientation": list(m.dock.orientation), "real_time_factor": self.real_time_factor}
-        chor_params = {"environment": env, "planner": m.fallback_planner, "timeout_plan_deadline": 60.0,
-                       "timeout_plan_response": 15.0}
+        chor_params = {"environment": env, "planner": m.fallback_planner}  # its own deadline (10 s, as Astrobee's)
         with SimSystem(domain_id=self.domain_id, bag_root=self.bag_root, run_id=run_id,
                        planner_params={"environment": env}, choreographer_params=chor_params,
                        simulator_params=sim_params, ros_args=self.ros_args) as system:
@@ -214,6 +214,7 @@ class MissionRunner:
             self._pub_hazard = system.client.create_publisher(PointStamped, "mob/mapper/hazard", RELIABLE)
             self.telemetry = _Telemetry(system.client)
             system.wait_ready(timeout_s=60.0, topics=(*CORE_TOPICS, *MISSION_TOPICS))
+            self.load.calibrate()
             summary = MissionSummary(m.name, str(system.bag_path))
             self._event("session_start", f"mission {m.name}", mission=m.name, environment=env,
                         trajectories=len(m.trajectories))
@@ -244,9 +245,17 @@ class MissionRunner:
         m, system = self.mission, self.system
         boxes = [v for b in traj.obstacles for v in (*b.lo.tolist(), *b.hi.tolist())]
         aborted_any = False
-        for mode in ("cold", "warm"):
-            self._set(system.choreographer, {"keepout_boxes": boxes,
-                                             **self._pushed(dict(traj.overrides), m.modes[mode])})
+        for mode in m.modes:
+            pushed = self._pushed(dict(traj.overrides), m.modes[mode])
+            if m.adapt_to_load:
+                slowdown = self.load.slowdown()
+                limits = degraded_limits(slowdown, pushed)
+                pushed.update(limits)
+                if limits:
+                    self._event("load", f"machine {slowdown:.1f}x slower than at the start: {limits}",
+                                trajectory=traj.id, mode=mode, slowdown=f"{slowdown:.2f}",
+                                **{k: str(v) for k, v in limits.items()})
+            self._set(system.choreographer, {"keepout_boxes": boxes, **pushed})
             for i, (_, goal) in enumerate(traj.legs(m.home)):
                 outcome = self._leg(traj, mode, i, goal)
                 summary.legs.append(outcome)
@@ -339,6 +348,56 @@ class MissionRunner:
         self._set(self.system.simulator, {"lost_regions": [*keep.lo.tolist(), *keep.hi.tolist()]})
 
 
+#: slowdowns of the machine (load gauge time over its time at the session's start) from which the pushed
+#: iteration limits are lowered, and the limits then: fewer SCP iterations and ADMM iterations per QP keep a
+#: plan inside the choreographer's deadline on a loaded machine, at the cost of a less converged plan
+DEGRADED_LIMITS = ((4.0, {"plan_max_iterations": 8, "plan_osqp_max_iter": 500}),
+                   (2.0, {"plan_max_iterations": 12, "plan_osqp_max_iter": 1000}))
+
+
+def degraded_limits(slowdown: float, pushed: dict[str, Any]) -> dict[str, Any]:
+    """The plan_* limits to push instead of ``pushed``'s at ``slowdown`` (only those it lowers)."""
+    for threshold, limits in DEGRADED_LIMITS:
+        if slowdown >= threshold:
+            return {k: v for k, v in limits.items() if k not in pushed or pushed[k] > v}
+    return {}
+
+
+class LoadGauge:
+    """The runner's own measure of the machine's load: how much longer a fixed workload (sparse LDL^T
+    solves and dense products of the planner's sizes, in this process, so it feels the other nodes'
+    threads too) takes now than when the session started."""
+
+    def __init__(self, repeats: int = 3) -> None:
+        import scipy.sparse as sp
+
+        rng = np.random.default_rng(0)
+        n = 3000
+        a = sp.random(n, n, density=2e-3, random_state=rng, format="csc")
+        self.matrix = (a @ a.T + sp.identity(n) * n * 1e-3).tocsc()
+        self.rhs = rng.normal(size=n)
+        self.repeats = repeats
+        self.reference: float | None = None
+
+    def _once(self) -> float:
+        import scipy.sparse.linalg as spla
+
+        t0 = time.perf_counter()
+        lu = spla.splu(self.matrix)
+        for _ in range(10):
+            lu.solve(self.rhs)
+        return time.perf_counter() - t0
+
+    def calibrate(self) -> None:
+        self.reference = float(np.median([self._once() for _ in range(self.repeats)]))
+
+    def slowdown(self) -> float:
+        """Now over the calibration (1 without one); the faster of two runs, so a blip does not count."""
+        if not self.reference:
+            return 1.0
+        return min(self._once(), self._once()) / self.reference
+
+
 def run_mission_cli(args: argparse.Namespace) -> int:
     try:
         mission = load_mission(args.mission)
@@ -346,7 +405,8 @@ def run_mission_cli(args: argparse.Namespace) -> int:
         print(f"planner-scp mission: invalid mission file: {exc}", file=sys.stderr)
         return 2
     only = [s.strip() for s in args.only.split(",")] if args.only else None
-    runner = MissionRunner(mission, bag_root=args.bag_root or "bags")
+    runner = MissionRunner(mission, bag_root=args.bag_root or "bags",
+                           real_time_factor=getattr(args, "real_time_factor", None))
     summary = runner.run(only)
     if args.report:
         from choreographer_sim.analysis.report import analyze
@@ -366,6 +426,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--bag-root", default=None)
     parser.add_argument("--only", default=None)
     parser.add_argument("--report", default=None)
+    parser.add_argument("--real-time-factor", type=float, default=None,
+                        help="sim time per wall time (default: the mission file's, else 10)")
     return run_mission_cli(parser.parse_args(argv))
 
 

@@ -1,21 +1,24 @@
-# Replay of the ISS test session (13 Feb 2025, paper's CONOPS): undock, HOME, 18 round trips from
-# HOME in the JEM, each flown cold then warm, virtual obstacles per trajectory.
+# Replay of the ISS test session (13 Feb 2025, paper's CONOPS) at the flight's settings: undock, HOME,
+# 18 round trips from HOME in the JEM, each flown cold (the flight's start), warm (the paper's learned
+# start, nn) and auto (ours), virtual obstacles per trajectory, GuSTO on the 20 Hz grid (0.05 s) inside
+# the choreographer's 10 s plan deadline. iss_conops_coarse.yaml is the same session on a 0.5 s grid.
 # ISS world frame, metres, quaternions [qx, qy, qz, qw]. Obstacles for Obs_Seen follow the training
 # distribution (sides 0.15-0.5 m, centre within 1 m of the JEM workspace origin 10.93 -6.0 4.85);
 # Obs_OOD ones are larger (0.7-0.9 m) or placed far from it.
 name: iss_conops
 environment: iss
-description: ISS JEM test session, 18 trajectories x (cold, warm)
+description: ISS JEM test session, 18 trajectories x (cold, warm, auto), flight grid
 dock: {position: [9.816, -9.806, 4.293], orientation: [0, 0, 0, 1]}
 undock: {position: [10.5, -9.25, 4.5], orientation: [0, 0, 0, 1]}
 home: {position: [10.9, -7.5, 4.9], orientation: [0, 0, 0, 1]}
-modes: {cold: cold, warm: nn}
+modes: {cold: cold, warm: nn, auto: auto}
+real_time_factor: 10
 planner: scp
 fallback_planner: trapezoidal
 defaults:
-  time_step_s: 0.5        # the paper's dynamic discretisation parameter (flight: 0.05 s, N = 800)
+  time_step_s: 0.05       # the paper's dynamic discretisation parameter: the flight's 20 Hz grid
   max_iterations: 15
-  osqp_max_iter: 4000
+  osqp_max_iter: 1000
 abort: {on_localization_loss: true, on_tolerance_violation: true}
 trajectories:
   - {id: T01, category: TransOnly, waypoints: [{position: [11.5, -6.5, 4.9], orientation: [0, 0, 0, 1]}]}

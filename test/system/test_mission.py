@@ -124,6 +124,12 @@ BASE = yaml.safe_load(SHORT.read_text())
     (lambda d: d["trajectories"][0].update(category="Flying"), "trajectories[0].category"),
     (lambda d: d["trajectories"][0].update(overrides={"warp": 9}), "trajectories[0].overrides.warp"),
     (lambda d: d["faults"][0].update(trajectory="nope"), "faults[0].trajectory"),
+    (lambda d: d.update(modes={"cold": "cold", "fast": "nn"}), "modes.fast"),
+    (lambda d: d.update(modes={"cold": "cold", "auto": "magic"}), "modes.auto"),
+    (lambda d: d.update(real_time_factor=0), "real_time_factor"),
+    (lambda d: d.update(real_time_factor="fast"), "real_time_factor"),
+    (lambda d: d.update(adapt_to_load="yes"), "adapt_to_load"),
+    (lambda d: d["faults"][0].update(mode="auto"), "faults[0].mode"),
 ])
 def test_bad_mission_is_rejected_with_the_field(mutate, field):
     data = yaml.safe_load(SHORT.read_text())
@@ -149,8 +155,36 @@ def test_shipped_missions_validate():
     iss = load_mission(ROOT / "config" / "missions" / "iss_conops.yaml")
     assert len(iss.trajectories) == 18
     assert {t.category for t in iss.trajectories} == {"TransOnly", "Trans+RotOnly", "Obs_Seen", "Obs_OOD"}
+    # the flight's settings: the 20 Hz grid, the three modes in flight order, real time x 10
+    assert iss.defaults["time_step_s"] == 0.05 and "num_knots" not in iss.defaults
+    assert list(iss.modes.items()) == [("cold", "cold"), ("warm", "nn"), ("auto", "auto")]
+    assert iss.real_time_factor == 10.0 and iss.adapt_to_load
+    coarse = load_mission(ROOT / "config" / "missions" / "iss_conops_coarse.yaml")
+    assert coarse.defaults["time_step_s"] == 0.5 and [t.id for t in coarse.trajectories] == [t.id for t in iss.trajectories]
     granite = load_mission(ROOT / "config" / "missions" / "granite_session.yaml")
     assert granite.environment.planar
+
+
+def test_modes_fly_in_flight_order_whatever_order_the_file_lists_them():
+    data = yaml.safe_load(SHORT.read_text())
+    data["modes"] = {"auto": "auto", "cold": "cold"}
+    data.pop("faults", None)
+    assert list(mission_from_dict(data).modes) == ["cold", "auto"]
+
+
+def test_the_pushed_limits_fall_as_the_machine_slows_down():
+    from choreographer_sim.ros.mission import LoadGauge, degraded_limits
+
+    pushed = {"plan_max_iterations": 15, "plan_osqp_max_iter": 1000}
+    assert degraded_limits(1.2, pushed) == {}
+    assert degraded_limits(2.5, pushed) == {"plan_max_iterations": 12}  # 1000 is no higher than the limit
+    assert degraded_limits(6.0, pushed) == {"plan_max_iterations": 8, "plan_osqp_max_iter": 500}
+    assert degraded_limits(6.0, {"plan_max_iterations": 5}) == {"plan_osqp_max_iter": 500}  # never raises one
+    gauge = LoadGauge(repeats=1)
+    assert gauge.slowdown() == 1.0  # not calibrated: no claim
+    gauge.calibrate()
+    gauge.reference /= 10.0  # as if the machine had been ten times faster at the start
+    assert gauge.slowdown() > 4.0
 
 
 def test_unreadable_mission_and_zone_files_name_the_field(tmp_path):
