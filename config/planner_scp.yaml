@@ -9,7 +9,7 @@ planner_scp:
     environment: iss                # workspace and robot: 'iss', 'granite' or a path to an environment YAML file
     # GuSTO / OSQP
     max_iterations: 20              # SCP (GuSTO outer) iteration limit
-    osqp_max_iter: 4000             # OSQP ADMM iteration limit per QP
+    osqp_max_iter: 1000             # OSQP ADMM iteration limit per QP
     osqp_eps_abs: 0.0001            # OSQP absolute tolerance (solutions are polished)
     osqp_eps_rel: 0.0001            # OSQP relative tolerance
     convergence_tolerance: 0.001    # accepted SCP step (scaled max-norm) that counts as converged

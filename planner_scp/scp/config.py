@@ -76,7 +76,8 @@ OSQP_PREFIX = "osqp_"
 class OsqpSettings:
     """OSQP's settings for every QP of a plan (flat names ``osqp_<field>``)."""
 
-    max_iter: int = 4000  # per QP
+    max_iter: int = 1000  # per QP (flight: 4000; with the Newton starts the QPs beyond 1000 are those it gave up
+    # on, where more ADMM iterations bought no SCP iteration in the benchmarks: docs/benchmarks.md)
     eps_abs: float = 1e-4
     eps_rel: float = 1e-4
     eps_min: float = 1e-6  # on a 2-cycle of accepted iterates both eps are divided by 10, down to this
