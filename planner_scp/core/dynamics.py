@@ -167,3 +167,28 @@ def rollout(x0: np.ndarray, u: np.ndarray, dt: float, robot: RobotModel, substep
                 x[Q] /= np.linalg.norm(x[Q])
         xs[k + 1] = x
     return xs
+
+
+# structural non-zeros of the discrete Jacobians (see discretize): what the QP and the guess path store
+_AD_BLOCKS = [(R, R, "diag"), (R, V, "diag"), (V, V, "diag"), (Q, Q, "full"), (Q, W, "full"), (W, W, "full")]
+_BD_BLOCKS = [(R, slice(0, 3), "diag"), (V, slice(0, 3), "diag"), (Q, slice(3, 6), "full"), (W, slice(3, 6), "full")]
+
+
+def _pattern(blocks: list) -> tuple[np.ndarray, np.ndarray]:
+    rows, cols = [], []
+    for rs, cs, kind in blocks:
+        r = np.arange(rs.start, rs.stop)
+        c = np.arange(cs.start, cs.stop)
+        if kind == "diag":
+            rows.append(r)
+            cols.append(c)
+        else:
+            rr, cc = np.meshgrid(r, c, indexing="ij")
+            rows.append(rr.ravel())
+            cols.append(cc.ravel())
+    return np.concatenate(rows), np.concatenate(cols)
+
+
+#: (rows, columns) of the entries of one knot's Ad and Bd that can be non-zero
+AD_PATTERN = _pattern(_AD_BLOCKS)
+BD_PATTERN = _pattern(_BD_BLOCKS)

@@ -8,7 +8,8 @@ primal. :func:`make_consistent` moves the guess as little as possible (least squ
 scaled units) onto the set where the RK4 map holds exactly, the start state is the problem's, the
 terminal position lies in the goal polytope, the terminal attitude in the QP's attitude box and the
 terminal velocity and rate are zero (a planar robot keeps its plane): a few Gauss-Newton steps of an
-equality-constrained least-squares problem, each one sparse KKT solve. A guess that is already
+equality-constrained least-squares problem, each one sparse quasi-definite KKT solve
+(:mod:`planner_scp.core.kkt`). A guess that is already
 consistent (a converged solution) comes back unchanged up to rounding; an imperfect one keeps its
 path and timing wherever the constraints allow. Rolling the predicted controls out from the start
 would also agree with the dynamics, but drifts away from the prediction and misses the goal.
@@ -16,11 +17,13 @@ would also agree with the dynamics, but drifts away from the prediction and miss
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from planner_scp.core.dynamics import NU, NX, Q, R, discretize, rk4_step
+from planner_scp.core.dynamics import AD_PATTERN, BD_PATTERN, NU, NX, Q, R, discretize, rk4_step
+from planner_scp.core.kkt import factorise, kkt_matrix
 from planner_scp.core.polytopes import BALL_DIRECTIONS, BALL_INSCRIBED
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import conjugate, left_matrix, multiply, normalize
@@ -76,7 +79,7 @@ def make_consistent(problem: PlanProblem, guess: Trajectory, iterations: int = I
     target[R] = goal_position(problem, x_hat[-1, R])
     attitude = goal_attitude_error(problem, x_hat[-1, Q])
     goal_rows = left_matrix(conjugate(problem.goal.orientation))[:3]
-    structure = _Structure(N, problem.environment.planar)
+    structure = _structure(N, problem.environment.planar)
     for _ in range(iterations):
         psi, Ad, Bd = discretize(x[:-1], u, problem.dt, problem.robot)
         C = structure.matrix(Ad, Bd, xs, us, goal_rows)
@@ -109,20 +112,28 @@ def _prepared(problem: PlanProblem, guess: Trajectory) -> tuple[np.ndarray, np.n
     return x, u
 
 
+@lru_cache(maxsize=8)
+def _structure(N: int, planar: bool) -> _Structure:
+    return _Structure(N, planar)
+
+
 class _Structure:
     """Index arrays of the constraint matrix (scaled variables ``dX_1..dX_N, dU_0..dU_{N-1}``): the
-    linearised dynamics rows, the terminal rows and, for a planar robot, the absent controls."""
+    linearised dynamics rows (the Jacobians' structural non-zeros only), the terminal rows and, for a
+    planar robot, the absent controls. Built once per (N, planar)."""
 
     def __init__(self, N: int, planar: bool) -> None:
         self.N, self.planar = N, planar
         k = np.arange(N)
         nxv = NX * N
+        ar, ac = AD_PATTERN
+        br, bc = BD_PATTERN
         diag = (NX * k[:, None] + np.arange(NX)).ravel()  # -dX_{k+1} in row block k
         kk = np.arange(1, N)
-        a_rows = (NX * kk[:, None] + np.repeat(np.arange(NX), NX)).ravel()  # Ad_k dX_k, k >= 1
-        a_cols = (NX * (kk - 1)[:, None] + np.tile(np.arange(NX), NX)).ravel()
-        b_rows = (NX * k[:, None] + np.repeat(np.arange(NX), NU)).ravel()
-        b_cols = (nxv + NU * k[:, None] + np.tile(np.arange(NU), NX)).ravel()
+        a_rows = (NX * kk[:, None] + ar).ravel()  # Ad_k dX_k, k >= 1
+        a_cols = (NX * (kk - 1)[:, None] + ac).ravel()
+        b_rows = (NX * k[:, None] + br).ravel()
+        b_cols = (nxv + NU * k[:, None] + bc).ravel()
         last = NX * (N - 1)
         n_dyn = NX * N
         t_rows = n_dyn + np.arange(_TERMINAL.size)
@@ -142,22 +153,24 @@ class _Structure:
     def matrix(self, Ad: np.ndarray, Bd: np.ndarray, xs: np.ndarray, us: np.ndarray,
                goal_rows: np.ndarray) -> sp.csr_matrix:
         N = self.N
-        vals = [-np.ones(NX * N), (Ad[1:] * xs[None, None, :] / xs[None, :, None]).ravel(),
-                (Bd * us[None, None, :] / xs[None, :, None]).ravel(), np.ones(_TERMINAL.size), goal_rows.ravel()]
+        ar, ac = AD_PATTERN
+        br, bc = BD_PATTERN
+        vals = [-np.ones(NX * N), (Ad[1:, ar, ac] * xs[ac] / xs[ar]).ravel(), (Bd[:, br, bc] * us[bc] / xs[br]).ravel(),
+                np.ones(_TERMINAL.size), goal_rows.ravel()]
         if self.planar:
             vals.append(np.ones(N * len(PLANAR_CONTROLS)))
         return sp.csr_matrix((np.concatenate(vals), (self.rows, self.cols)), shape=(self.n_rows, self.n_vars))
 
 
 def _least_change(C: sp.csr_matrix, deviation: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """``argmin |deviation + d|^2`` subject to ``C d = rhs``: one KKT solve, refined."""
-    m, n = C.shape
-    K = sp.bmat([[sp.identity(n), C.T], [C, -REGULARISATION * sp.identity(m)]], format="csc")
+    """``argmin |deviation + d|^2`` subject to ``C d = rhs``: one quasi-definite KKT solve, refined."""
+    n = C.shape[1]
+    K = kkt_matrix(np.ones(n), C, REGULARISATION)
     b = np.concatenate([-deviation, rhs])
-    lu = spla.splu(K)
-    sol = lu.solve(b)
-    for _ in range(2):  # towards the unregularised system
+    factor = factorise(np.ones(n), C, REGULARISATION, K)
+    sol = factor.solve(b)
+    for _ in range(3):  # towards the unregularised system
         residual = b - K @ sol
         residual[n:] -= REGULARISATION * sol[n:]
-        sol = sol + lu.solve(residual)
+        sol = sol + factor.solve(residual)
     return sol[:n]

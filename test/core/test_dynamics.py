@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from planner_scp.core import dynamics as dyn
-from planner_scp.scp.qp.layout import AD_PATTERN, BD_PATTERN
+from planner_scp.core.dynamics import AD_PATTERN, BD_PATTERN
 
 
 def _random_state(rng):

@@ -30,15 +30,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from planner_scp.core.dynamics import NX, R, V, W
+from planner_scp.core.dynamics import AD_PATTERN, BD_PATTERN, NX, R, V, W
 from planner_scp.core.polytopes import BALL_DIRECTIONS, BALL_INSCRIBED, NORM_DIRECTIONS
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import conjugate, left_matrix
 from planner_scp.core.scaling import Scaling
 from planner_scp.scp.linearization import Linearization
 from planner_scp.scp.qp.layout import (
-    AD_PATTERN,
-    BD_PATTERN,
     NORM_ROWS,
     PLANAR_FIXED_CONTROLS,
     PLANAR_FIXED_STATES,

@@ -1,64 +1,12 @@
-"""Bordered KKT systems: the Newton start's linear algebra, few sparse factorisations per plan.
-
-The systems are quasi-definite (a positive diagonal Hessian block, a negative regularisation block), so
-they have an LDL^T factorisation without pivoting: QDLDL's (the factorisation OSQP itself uses), whose
-triangular solves are several times faster than SciPy's SuperLU on them; the iterative refinement the
-solves do anyway removes what the missing pivoting costs in accuracy.
-"""
+"""Bordered KKT systems: the Newton start's linear algebra, few sparse factorisations per plan (the
+quasi-definite matrices and their LDL^T factorisation are :mod:`planner_scp.core.kkt`'s)."""
 
 from __future__ import annotations
 
 import numpy as np
-import qdldl
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-
-class _QdldlFactor:
-    """QDLDL's factorisation with ``solve(vector)`` (SuperLU's interface)."""
-
-    def __init__(self, matrix: sp.csc_matrix) -> None:
-        self._solver = qdldl.Solver(sp.triu(matrix, format="csc"))
-
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        return self._solver.solve(np.ascontiguousarray(rhs, dtype=float))
-
-
-def factorise(matrix: sp.csc_matrix):
-    """An LDL^T (QDLDL) or, where that fails, an LU (SuperLU) factorisation of a KKT matrix; raises
-    RuntimeError if the matrix is singular."""
-    try:
-        return _QdldlFactor(matrix)
-    except (ValueError, RuntimeError):
-        return spla.splu(matrix)
-
-
-def kkt_matrix(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: float) -> sp.csc_matrix:
-    """``[[diag(h), A^T], [A, -reg I]]`` in CSC with sorted indices, assembled from ``A``'s CSR and CSC
-    index arrays (what ``sp.bmat`` builds, without its general block bookkeeping, which was a large
-    share of the equality start's time)."""
-    m, n = a_held.shape
-    a_csr = a_held.tocsr()
-    a_csr.sort_indices()
-    a_csc = a_csr.tocsc()
-    a_csc.sort_indices()
-    counts = np.concatenate([1 + np.diff(a_csc.indptr), np.diff(a_csr.indptr) + 1])
-    indptr = np.zeros(n + m + 1, dtype=np.int32)
-    np.cumsum(counts, out=indptr[1:])
-    indices = np.empty(indptr[-1], dtype=np.int32)
-    data = np.empty(indptr[-1])
-    head = indptr[:n]  # column j < n: the diagonal entry, then A's column j below it
-    indices[head], data[head] = np.arange(n), hessian_diag
-    col = np.repeat(np.arange(n), np.diff(a_csc.indptr))
-    pos = head[col] + 1 + np.arange(a_csc.nnz) - a_csc.indptr[col]
-    indices[pos], data[pos] = a_csc.indices + n, a_csc.data
-    row = np.repeat(np.arange(m), np.diff(a_csr.indptr))  # column n + i: A's row i, then -reg
-    pos = indptr[n:n + m][row] + np.arange(a_csr.nnz) - a_csr.indptr[row]
-    indices[pos], data[pos] = a_csr.indices, a_csr.data
-    tail = indptr[n + 1:] - 1
-    indices[tail], data[tail] = n + np.arange(m), -regularisation
-    return sp.csc_matrix((data, indices, indptr), shape=(n + m, n + m))
-
+from planner_scp.core.kkt import factorise, kkt_matrix
 
 #: steps of iterative refinement towards the *unregularised* system: the regularisation keeps the
 #: factorisation stable where held rows are dependent, but left alone its -reg * y shifts every held
@@ -71,16 +19,16 @@ KKT_BORDER_MAX = 24
 
 
 class HeldRowKKT:
-    """KKT systems ``[[diag(h), A_S^T], [A_S, -reg I]]`` of the equality start over changing sets
-    ``S`` of held rows, from one sparse factorisation.
+    """KKT systems ``[[diag(h), A_S^T], [A_S, -reg I]]`` of the Newton start over changing sets ``S`` of
+    held rows, from few sparse factorisations.
 
-    The equality start solves such a system for up to six row sets that differ in a few rows (the
-    terminal pose released, wrong-sign rows dropped). The first set's matrix is factorised; a later
-    set is that matrix bordered by the rows it adds and, for each row it drops, by a unit column
-    that frees the row's equation and a unit row that pins its multiplier at zero (exactly the
-    smaller system), solved through the dense Schur complement of the border, then refined towards the
-    unregularised system (``REFINEMENT_STEPS``; the proximal weight makes these systems ill-conditioned). The
-    factorisation dominates the start's time (docs/benchmarks.md), so it is done once per plan.
+    The dual active-set steps solve such a system for row sets that differ from one to the next in a
+    row or two. A set's matrix is factorised; a later set is that matrix bordered by the rows it adds
+    and, for each row it drops, by a unit column that frees the row's equation and a unit row that pins
+    its multiplier at zero (exactly the smaller system), solved through the dense Schur complement of
+    the border, then refined towards the unregularised system (``REFINEMENT_STEPS``; the proximal
+    weight makes these systems ill-conditioned). A set more than ``KKT_BORDER_MAX`` rows from the
+    factorised one is factorised afresh.
     """
 
     def __init__(self, hessian: np.ndarray, a: sp.csr_matrix, regularisation: float) -> None:
@@ -90,8 +38,9 @@ class HeldRowKKT:
 
     def _factorise(self, rows: np.ndarray) -> None:
         self.base = rows
-        self.matrix = kkt_matrix(self.hessian, self.a[rows], self.reg)
-        self.lu = factorise(self.matrix)
+        held = self.a[rows]
+        self.matrix = kkt_matrix(self.hessian, held, self.reg)
+        self.lu = factorise(self.hessian, held, self.reg, self.matrix)
         self.position = np.full(self.a.shape[0], -1)
         self.position[rows] = np.arange(rows.size)
         self._solved: dict[tuple[str, int], np.ndarray] = {}

@@ -23,32 +23,9 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
-from planner_scp.core.dynamics import NU, NX, Q, R, V, W
+from planner_scp.core.dynamics import AD_PATTERN, BD_PATTERN, NU, NX
 from planner_scp.core.polytopes import BALL_DIRECTIONS, NORM_DIRECTIONS
 
-# structural non-zeros of the discrete Jacobians (see core.dynamics.discretize)
-_AD_BLOCKS = [(R, R, "diag"), (R, V, "diag"), (V, V, "diag"), (Q, Q, "full"), (Q, W, "full"), (W, W, "full")]
-_BD_BLOCKS = [(R, slice(0, 3), "diag"), (V, slice(0, 3), "diag"), (Q, slice(3, 6), "full"), (W, slice(3, 6), "full")]
-
-
-def _pattern(blocks: list) -> tuple[np.ndarray, np.ndarray]:
-    rows, cols = [], []
-    for rs, cs, kind in blocks:
-        r = np.arange(rs.start, rs.stop)
-        c = np.arange(cs.start, cs.stop)
-        if kind == "diag":
-            rows.append(r)
-            cols.append(c)
-        else:
-            rr, cc = np.meshgrid(r, c, indexing="ij")
-            rows.append(rr.ravel())
-            cols.append(cc.ravel())
-    return np.concatenate(rows), np.concatenate(cols)
-
-
-#: (rows, columns) of the entries of one knot's Ad and Bd that can be non-zero
-AD_PATTERN = _pattern(_AD_BLOCKS)
-BD_PATTERN = _pattern(_BD_BLOCKS)
 #: rows per vector and knot of a norm polytope: the fixed directions plus the tangent row
 NORM_ROWS = NORM_DIRECTIONS.shape[0] + 1
 #: most (N, obstacle count) layouts kept
