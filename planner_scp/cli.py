@@ -46,7 +46,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         result.save(args.output)
     print(f"{result.status.value}: {result.message}; cost {result.cost:.6g}, {result.scp_iterations} SCP / "
           f"{result.qp_iterations} QP iterations, {result.solve_time_s:.3f} s "
-          f"({result.qp_time_s:.3f} s in OSQP), initial guess {result.initial_guess}")
+          f"({result.qp_time_s:.3f} s in OSQP, {result.newton_time_s:.3f} s in Newton starts), "
+          f"initial guess {result.initial_guess}")
     return 0 if result.solved else 1
 
 

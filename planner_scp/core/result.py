@@ -55,6 +55,7 @@ class PlanResult:
     newton_steps: int = 0  # dual active-set steps of the Newton starts (scp.qp.newton_start), beside OSQP's
     solve_time_s: float = 0.0
     qp_time_s: float = 0.0  # wall time inside OSQP calls
+    newton_time_s: float = 0.0  # wall time of the Newton starts (KKT factorisations and dual active-set steps)
     initial_guess: str = ""
     initial_trajectory: Trajectory | None = None
     first_qp_start: str = ""  # where ADMM began the first QP: "equality" (the guess's Newton point) or "guess"
@@ -73,8 +74,8 @@ class PlanResult:
 
     @property
     def overhead_time_s(self) -> float:
-        """Wall time spent in our own Python (linearisation, bookkeeping, checks)."""
-        return max(0.0, self.solve_time_s - self.qp_time_s)
+        """Wall time outside OSQP and the Newton starts: linearisation, guess path, checks, Python."""
+        return max(0.0, self.solve_time_s - self.qp_time_s - self.newton_time_s)
 
     def to_dict(self) -> dict[str, Any]:
         traj = self.trajectory
@@ -92,7 +93,8 @@ class PlanResult:
             "qp_iterations": self.qp_iterations,
             "newton_steps": self.newton_steps,
             "solve_time_s": self.solve_time_s,
-            "solve_time_split_s": {"qp_solver": self.qp_time_s, "python": self.overhead_time_s},
+            "solve_time_split_s": {"qp_solver": self.qp_time_s, "newton_start": self.newton_time_s,
+                                   "python": self.overhead_time_s},
             "initial_guess": self.initial_guess,
             "initial_guess_x": init.x.tolist() if init is not None else [],
             "first_qp_start": self.first_qp_start,

@@ -131,7 +131,8 @@ class _LoopState:
     cost_ref: float = math.nan
     x_before: np.ndarray | None = None  # the accepted iterate before x_ref: a 2-cycle returns to it
     qp_start: str = ""  # where ADMM begins the next QP (subproblem.warm_start_from / update)
-    newton_steps: int = 0  # Newton-start steps of subproblems this plan has replaced
+    newton_steps: int = 0  # Newton-start steps of subproblems this plan has replaced, and their time
+    newton_time_s: float = 0.0
     accepted_any: bool = False
     converged: bool = False
     status: PlanStatus = PlanStatus.MAX_ITERATIONS
@@ -188,6 +189,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             st.qp_time += sol.osqp_time_s
             res.qp_iterations += sol.iterations
             st.newton_steps += qp.newton_steps
+            st.newton_time_s += qp.newton_time_s
             qp = _with_trust_rows(problem, cfg, st, sol)
             sol = qp.solve()
         st.qp_time += sol.osqp_time_s
@@ -229,6 +231,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             qp.update_weights(st.delta, st.omega, st.lin)
             st.qp_start = "kept"
     res.newton_steps = st.newton_steps + qp.newton_steps
+    res.newton_time_s = st.newton_time_s + qp.newton_time_s
     return _finish(problem, cfg, st, res, t_start)
 
 

@@ -26,7 +26,7 @@ def test_solve_writes_solution_file(tmp_path):
     assert len(sol["t"]) == 31 and len(sol["x"]) == 31 and len(sol["x"][0]) == 13 and len(sol["u"]) == 30
     assert sol["qp_iterations"] >= sol["scp_iterations"] >= 1
     split = sol["solve_time_split_s"]
-    assert abs(split["qp_solver"] + split["python"] - sol["solve_time_s"]) < 1e-6
+    assert abs(split["qp_solver"] + split["newton_start"] + split["python"] - sol["solve_time_s"]) < 1e-6
     assert sol["robot_radius"] == 0.26 and sol["clearance"] == 0.05
     assert set(sol["goal_tolerance"]) == {"position", "attitude"}
     assert {"keep_out", "speed", "force", "goal_attitude", "dynamics_position"} <= set(sol["violations"])

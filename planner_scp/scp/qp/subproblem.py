@@ -10,6 +10,7 @@ values in place.
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -42,8 +43,9 @@ class ConvexSubproblem:
         self.tolerance = Tolerance(osqp_settings["eps_abs"], osqp_settings["eps_rel"], osqp_settings["rho"])
         self._last_z: np.ndarray | None = None  # scaled solution of the last solve
         self._last_y: np.ndarray | None = None  # ...and its multipliers
-        #: dual active-set steps of every Newton start computed for this plan (chosen or not)
+        #: dual active-set steps of every Newton start computed for this plan (chosen or not), and their time
         self.newton_steps = 0
+        self.newton_time_s = 0.0
 
     @property
     def cost_scale(self) -> float:
@@ -149,7 +151,9 @@ class ConvexSubproblem:
     def newton_start(self, z: np.ndarray, hint: np.ndarray | None = None) -> NewtonStart | None:
         """:func:`planner_scp.scp.qp.newton_start.newton_start` for this QP (its steps are counted in
         ``newton_steps``)."""
+        t0 = time.perf_counter()
         start = newton_start(self.layout, self.values, z, self.tolerance, hint)
+        self.newton_time_s += time.perf_counter() - t0
         if start is not None:
             self.newton_steps += start.steps
         return start
