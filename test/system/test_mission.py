@@ -13,6 +13,7 @@ import yaml
 from choreographer_sim.analysis.report import analyze
 from choreographer_sim.mission_file import MissionError, load_mission, mission_from_dict
 from choreographer_sim.ros.mission import MissionRunner
+from planner_scp.scp.config import OsqpSettings
 
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = ROOT / "test" / "data" / "short_mission_fault.yaml"
@@ -213,7 +214,8 @@ def test_a_trajectory_override_does_not_carry_over_to_the_next():
     # the next trajectory pushes the planner's defaults where the mission sets none and its own defaults
     # (max_iterations: 12) where it does: nothing of the first one stays in the choreographer
     second = runner._pushed({}, "cold")
-    assert second["plan_osqp_max_iter"] == 4000 and second["plan_max_iterations"] == 12
+    assert second["plan_osqp_max_iter"] == OsqpSettings().max_iter and second["plan_max_iterations"] == 12
+    assert second["plan_osqp_max_iter"] != 500
     assert second["plan_osqp_eps_abs"] == 1e-4 and isinstance(second["plan_osqp_eps_abs"], float)
     assert second["plan_model_path"] == str(default_model_path())
     assert runner._pushed({}, "nn_set")["plan_model_path"] == str(default_set_model_path())
