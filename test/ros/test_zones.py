@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from ros_helpers import hard_timeout
+from ros_helpers import hard_timeout, wait_for
 
 from choreographer_sim.codes import MotionResponse, flight_modes
 from choreographer_sim.validation import check_segment
@@ -177,7 +177,9 @@ def test_the_node_plans_again_with_every_zone_keep_out_when_the_first_plan_break
         assert st["response"] == "1", st
         assert "keep-in zones" in st["zone_replan"] and int(st["zone_keep_outs"]) >= 1
         from planner_scp.ros import convert as rc
-        seg = rc.msg_to_segment(h.col.get("mob/planner_scp/plan/result")[-1])
+        # the segment travels on its own topic: wait for it rather than assume it came with the status
+        results = wait_for(lambda: h.col.get("mob/planner_scp/plan/result"), 10, "the plan's segment")
+        seg = rc.msg_to_segment(results[-1])
         assert check_segment(seg, default_zones("iss"), 0.30, NOMINAL).ok
 
 
