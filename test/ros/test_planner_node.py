@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -18,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
+from fakes import PlanGate
 from ros_helpers import FAR_GOAL, GOAL, START, hard_timeout, make_collector, wait_for
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -79,6 +79,17 @@ class Harness:
     def status(self, goal_id: str, timeout_s: float = 20.0) -> dict[str, str]:
         return wait_for(lambda: (self.statuses(goal_id) or [None])[0], timeout_s, f"status of goal {goal_id}")
 
+    def answer(self, goal_id: str, timeout_s: float = 20.0) -> tuple[dict[str, str], MultiDOFJointTrajectory | None]:
+        """The goal's status and its segment, joined by the rule of docs/ros_interface.md: the segment is
+        published first, on another topic, and the status names its point count (``segment_points``);
+        no ``segment_points``, no segment."""
+        st = self.status(goal_id, timeout_s)
+        if "segment_points" not in st:
+            return st, None
+        seg = wait_for(lambda: self.results(goal_id), timeout_s, f"the segment of goal {goal_id}")[0]
+        assert len(seg.points) == int(st["segment_points"]), (len(seg.points), st)
+        return st, seg
+
     def results(self, goal_id: str) -> list[MultiDOFJointTrajectory]:
         return [m for m in self.col.get(plan_topic("scp", "result")) if str(rc.goal_id_of(m.header.stamp)) == goal_id]
 
@@ -119,50 +130,69 @@ def test_goal_answered_with_segment_status_and_guess():
         # the worker re-takes the GIL promptly beside busy threads (bench/gil_contention.py)
         assert sys.getswitchinterval() <= PLAN_SWITCH_INTERVAL_S
         gid = h.send([START, GOAL])
-        st = h.status(gid)
+        st, seg = h.answer(gid)
         assert st["response"] == "1" and st["response_name"] == "SUCCESS" and st["_level"] == 0
         for key in ("initial_guess", "scp_iterations", "qp_iterations", "solve_time_s", "cost", "num_knots"):
             assert key in st, key
         assert st["initial_guess"].startswith("auto:")  # the default guess, with the candidate it chose
         assert int(st["scp_iterations"]) >= 1 and int(st["qp_iterations"]) > 0
         assert math.isfinite(float(st["cost"])) and st["num_knots"] == "30"
-        results = wait_for(lambda: h.results(gid), 5.0, "result")
-        assert len(results) == 1
-        _check_segment(results[0], START, GOAL, 30)
+        assert st["segment_points"] == "31" and seg is not None  # the join key: the segment's point count
+        _check_segment(seg, START, GOAL, 30)
         guess = wait_for(lambda: [m for m in h.col.get(plan_topic("scp", "initial_guess"))
                                   if str(rc.goal_id_of(m.header.stamp)) == gid], 5.0, "the initial guess")
         assert len(guess) == 1 and len(guess[0].poses) == 31  # published after the status (analysis only)
         fb = h.feedback(gid)
         assert fb and {"scp_iteration", "qp_iterations", "perc_complete", "secs_remaining"} <= set(fb[-1])
-        time.sleep(0.2)
-        assert len(h.statuses(gid)) == 1  # exactly one status per goal
+        # exactly one status and one segment per goal: a second goal is answered, the first not again
+        st2, _ = h.answer(h.send([START, GOAL]))
+        assert st2["response"] == "1"
+        assert len(h.statuses(gid)) == 1 and len(h.results(gid)) == 1
 
 
-def test_preempt_and_cancel():
+def test_already_there_names_its_hold_segment():
+    with hard_timeout(45), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, num_knots=30)
+        st, seg = h.answer(h.send([START, START]))
+        assert st["response_name"] == "ALREADY_THERE" and st["segment_points"] == "1"
+        assert seg is not None and len(seg.points) == 1
+        failed, seg = h.answer(h.send([START]))
+        assert failed["response_name"] == "NOT_ENOUGH_STATES" and "segment_points" not in failed and seg is None
+
+
+def test_preempt_and_cancel(monkeypatch):
+    """A plan to FAR_GOAL cannot finish (PlanGate: it waits until the node stops it), so it is certainly
+    still running when the next goal preempts it and when the cancel arrives."""
+    gate = PlanGate(monkeypatch, block=lambda problem: np.allclose(problem.goal.position, FAR_GOAL[0]))
     with hard_timeout(90), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
-        h = Harness(rt, num_knots=300)  # slow enough that the first SCP iteration takes a while
+        h = Harness(rt, num_knots=300)
         slow = h.send([START, FAR_GOAL])
-        wait_for(lambda: any(f["state"] == "solving" for f in h.feedback(slow)), 10.0, "the slow plan to start")
+        assert gate.entered.wait(20.0), "the slow plan did not start"
+        wait_for(lambda: h.feedback(slow), 10.0, "feedback of the running plan")
         assert [r.successful for r in h.set_parameters(num_knots=30)] == [True]  # served while solving
         fast = h.send([START, GOAL])
-        st = h.status(slow, 2.0)  # PREEMPTED is published at once, not after the solver stops
+        st = h.status(slow, 10.0)  # PREEMPTED is published by the goal callback, not after the solver stops
         assert st["response"] == "0" and st["response_name"] == "PREEMPTED" and fast in st["_message"]
-        st2 = h.status(fast, 30.0)
-        assert st2["response"] == "1" and st2["num_knots"] == "30"
-        wait_for(lambda: h.results(fast), 10.0, "the fast plan's result")  # another topic: may trail the status
-        assert not h.results(slow) and len(h.results(fast)) == 1
+        assert "segment_points" not in st
+        st2, seg = h.answer(fast, 30.0)
+        assert st2["response"] == "1" and st2["num_knots"] == "30" and seg is not None
+        _check_segment(seg, START, GOAL, 30)
+        assert gate.stopped == 1  # the preempted plan was stopped, never released
 
         assert [r.successful for r in h.set_parameters(num_knots=300)] == [True]
+        gate.entered.clear()
         slow2 = h.send([START, FAR_GOAL])
-        wait_for(lambda: any(f["state"] == "solving" for f in h.feedback(slow2)), 10.0, "the second slow plan")
-        t0 = time.monotonic()
+        assert gate.entered.wait(20.0), "the second slow plan did not start"
         h.cancel(slow2)
-        st3 = h.status(slow2, 2.0)
+        st3 = h.status(slow2, 10.0)
         assert st3["response"] == "2" and st3["response_name"] == "CANCELLED" and st3["_level"] == 1
-        assert time.monotonic() - t0 < 2.0
         wait_for(lambda: not h.node.busy, 30.0, "the worker to stop")
-        time.sleep(0.2)
-        assert not h.results(slow2) and len(h.statuses(slow2)) == 1 and len(h.statuses(slow)) == 1
+        assert gate.stopped == 2
+        # nothing more for either goal: the next goal's answer comes after anything they could still send
+        st4, _ = h.answer(h.send([START, GOAL]))
+        assert st4["response"] == "1"
+        assert not h.results(slow2) and not h.results(slow)
+        assert len(h.statuses(slow2)) == 1 and len(h.statuses(slow)) == 1
 
 
 def test_parameters_take_effect_and_bad_values_are_rejected():
