@@ -501,7 +501,7 @@ class ChoreographerNode(Node):
             m.plan_last_heard = time.monotonic()
             m.plan_segment = segment
             if m.plan_status is not None:
-                self._plan_done()
+                self._plan_joined()
 
     def _on_plan_status(self, name: str, msg: DiagnosticStatus) -> None:
         values = rc.status_values(msg)
@@ -528,8 +528,27 @@ class ChoreographerNode(Node):
                 self._plan_failed(f"planner '{name}' answered {values.get('response_name', code)} ({code}): "
                                   f"{msg.message}")
                 return
-            if code == PlanResponse.ALREADY_THERE or m.plan_segment is not None:
-                self._plan_done()
+            self._plan_joined()
+
+    def _plan_joined(self) -> None:
+        """A successful status: done once its segment is here too (docs/ros_interface.md, "Joining a
+        goal's status and its segment"). The segment is published before the status, on another topic,
+        so it may arrive after it; a status naming ``segment_points`` (and every SUCCESS) waits for the
+        segment with the plan's stamp, under the watchdog; the counts must agree."""
+        m = self._motion
+        assert m is not None and m.plan_status is not None
+        named = m.plan_status.get("segment_points")
+        if named is None and m.values.get("plan_response") == PlanResponse.ALREADY_THERE:
+            self._plan_done()  # no segment comes with this answer
+            return
+        if m.plan_segment is None:
+            return  # on its way
+        if named is not None and named != str(len(m.plan_segment)):
+            m.plan_phase = "answered"
+            self._plan_failed(f"planner '{m.planner}' published a segment of {len(m.plan_segment)} points for "
+                              f"goal {m.plan_id}, its status names {named}")
+            return
+        self._plan_done()
 
     def _plan_failed(self, message: str) -> None:
         m = self._motion
@@ -649,7 +668,9 @@ class ChoreographerNode(Node):
                     self._plan_failed(f"plan deadline of {self._values['timeout_plan_deadline']:g} s exceeded "
                                       f"(planner '{m.planner}')")
                 elif m.plan_phase == "waiting" and now - m.plan_last_heard > self._values["timeout_plan_response"]:
-                    self._plan_failed(f"no feedback or result from planner '{m.planner}' for "
+                    what = ("a status but no segment" if m.plan_status is not None
+                            else "no feedback or result")
+                    self._plan_failed(f"{what} from planner '{m.planner}' for "
                                       f"{self._values['timeout_plan_response']:g} s (watchdog)")
             elif self.state in (MotionState.HALTING, MotionState.REPLAN_WAIT) and now >= m.wait_until:
                 pose = self.current_pose()
