@@ -76,25 +76,22 @@ class MissionSummary:
 
 
 class _Telemetry:
-    """Mission-side subscriptions: planner status (for progress lines) and the EKF confidence."""
+    """Mission-side subscription: the EKF confidence (lost localization aborts a leg).
+
+    The plan figures of a leg come from its motion result, which the choreographer writes after it has
+    joined the planner's status and segment (docs/ros_interface.md, "Joining a goal's status and its
+    segment"), not from a subscription of our own to plan/status, which is not ordered with the result."""
 
     def __init__(self, node: Any) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus
         from nav_msgs.msg import Odometry
 
         from planner_scp.ros.qos import RELIABLE
 
         self.lock = threading.Lock()
-        self.last_status: dict[str, str] = {}
         self.lost = False
         self.speed = 0.0  # |v| of the estimate, m/s
         self.rate = 0.0  # |w| of the estimate, rad/s
-        node.create_subscription(DiagnosticStatus, "mob/planner_scp/plan/status", self._on_status, RELIABLE)
         node.create_subscription(Odometry, "gnc/ekf", self._on_ekf, RELIABLE)
-
-    def _on_status(self, msg: Any) -> None:
-        with self.lock:
-            self.last_status = {kv.key: kv.value for kv in msg.values}
 
     def _on_ekf(self, msg: Any) -> None:
         v, w = msg.twist.twist.linear, msg.twist.twist.angular
@@ -102,6 +99,14 @@ class _Telemetry:
             self.lost = msg.pose.covariance[0] >= LOST_VARIANCE
             self.speed = (v.x * v.x + v.y * v.y + v.z * v.z) ** 0.5
             self.rate = (w.x * w.x + w.y * w.y + w.z * w.z) ** 0.5
+
+
+def plan_figures(motion_values: dict[str, str]) -> dict[str, str]:
+    """The SCP plan's figures (solve_time_s, scp_iterations, ...) from a motion result's ``plan_*`` values
+    (empty when no SCP plan answered)."""
+    if motion_values.get("planner") != "scp" or "plan_response" not in motion_values:
+        return {}
+    return {k[len("plan_"):]: v for k, v in motion_values.items() if k.startswith("plan_")}
 
 
 class MissionRunner:
@@ -262,17 +267,15 @@ class MissionRunner:
         m, system = self.mission, self.system
         labels = {"trajectory": traj.id, "category": traj.category, "mode": mode, "leg": leg}
         self._event("leg_start", f"{traj.id} {mode} leg {leg}", **labels)
-        with self.telemetry.lock:
-            self.telemetry.last_status = {}
         fault = m.fault_for(traj.id, mode, leg)
         t_start = time.monotonic()
         gid = system.client.send_move([(goal.position, goal.orientation)])
         fault_on = False
         aborted, reason = False, ""
-        code, message = -999, "no result"
+        code, message, values = -999, "no result", {}
         while True:
             try:
-                code, message, _ = system.client.wait_result(gid, timeout_s=0.1)
+                code, message, values = system.client.wait_result(gid, timeout_s=0.1)
                 break
             except TimeoutError:
                 pass
@@ -294,8 +297,7 @@ class MissionRunner:
         elif not aborted and code not in MOTION_SUCCESS:
             # a failed plan or validation leaves the robot short of the leg: the round trip is broken
             aborted, reason = True, f"motion failed ({code}): {message}"
-        with self.telemetry.lock:
-            plan = dict(self.telemetry.last_status)
+        plan = plan_figures(values)
         outcome = LegOutcome(traj.id, traj.category, mode, leg, code, message, aborted, reason, plan,
                              time.monotonic() - t_start)
         if aborted:
