@@ -17,25 +17,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from fakes import Answer, FakePlanner, PlanGate, hold, jump_then_hold
 from rclpy.parameter import Parameter
 from ros_helpers import hard_timeout, wait_for
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
-from std_msgs.msg import Header
-from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from choreographer_sim.codes import MotionResponse, MotionState
 from choreographer_sim.ros.system import SimSystem, to_parameters
 from planner_scp.core.quaternion import angle_between
-from planner_scp.core.segment import Segment
-from planner_scp.ros import convert as rc
 from planner_scp.ros.env import reserve_domain_id
-from planner_scp.ros.interface import REGISTER_TOPIC, plan_topic
-from planner_scp.ros.qos import LATCHED, RELIABLE
 
 pytestmark = pytest.mark.ros
 
@@ -44,10 +35,15 @@ GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
 FAST_SIM = {"real_time_factor": 10.0, "telemetry_rate_hz": 10.0}
 
 
+#: the bag test's telemetry: 5 Hz of sim time at 5x real time = 25 messages/s per topic, so the
+#: publishers' 200-deep histories hold 8 s of wall time for a recorder that falls behind (load, GIL)
+BAG_SIM = {"real_time_factor": 5.0, "telemetry_rate_hz": 5.0}
+
+
 def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path):
     with hard_timeout(120), reserve_domain_id() as lease:
         with SimSystem(domain_id=lease.domain_id, bag_root=tmp_path, run_id="move_test",
-                       planner_params={"num_knots": 30}, simulator_params=FAST_SIM) as system:
+                       planner_params={"num_knots": 30}, simulator_params=BAG_SIM) as system:
             system.wait_ready()
             code, message, values = system.move([GOAL], timeout_s=60)
             assert code == MotionResponse.SUCCESS, (message, values)
@@ -84,7 +80,7 @@ def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path)
         assert counts["/mob/choreographer/segment"] == 1 and counts["/gnc/ctl/segment"] == 1
         assert counts["/mob/mapper/zones"] == 1
         for topic in ("/loc/pose", "/loc/truth/pose", "/loc/twist", "/gnc/ekf", "/gnc/ctl/command"):
-            assert counts[topic] >= 10 * duration, (topic, counts[topic])  # 10 Hz of sim time, the whole flight
+            assert counts[topic] >= 5 * duration, (topic, counts[topic])  # 5 Hz of sim time, the whole flight
         assert counts["/rosout"] >= 3 and counts["/parameter_events"] >= 5 and counts["/clock"] > 0
         results, pushed, states, pose_stamps = [], set(), [], []
         for conn, _t, raw in reader.messages():
@@ -102,29 +98,39 @@ def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path)
         # the latched IDLE from before the run reaches a late-joining recorder only if PLANNING does not
         # replace it in the depth-1 history first; the states of the run itself are all there
         assert [x for x in states if x != "IDLE"][:3] == ["PLANNING", "CONTROLLING", "STOPPED"]
-        gaps = np.diff(np.sort(pose_stamps))
-        assert np.all(gaps < 0.15), float(np.max(gaps))  # no telemetry sample lost (10 Hz of sim time)
+        gaps = np.diff(np.sort(pose_stamps))  # sim time: the stamps do not depend on the machine's speed
+        assert np.all(gaps < 0.25), float(np.max(gaps))  # no telemetry sample lost (0.2 s + one 16 ms step)
 
 
-def test_plan_deadline_fires_as_plan_failed_not_a_hang():
+def test_plan_deadline_fires_as_plan_failed_not_a_hang(monkeypatch):
+    """The real planner node, whose plan to the far goal cannot finish (PlanGate: it waits until the node
+    stops it): the choreographer's deadline must fire, cancel the planner goal and stop the plan."""
+    far = ((11.4, -6.0, 5.2), (0.0, 0.0, 0.0, 1.0))
+    gate = PlanGate(monkeypatch, block=lambda problem: np.allclose(problem.goal.position, far[0]))
+    deadline = 1.0
     with hard_timeout(90), reserve_domain_id() as lease:
-        chor = {"timeout_plan_deadline": 0.3, "plan_num_knots": 300}
+        chor = {"timeout_plan_deadline": deadline, "plan_num_knots": 300}
         with SimSystem(domain_id=lease.domain_id, record=False, choreographer_params=chor,
                        simulator_params=FAST_SIM) as system:
             system.wait_ready()
             t0 = time.monotonic()
-            code, message, _ = system.move([((11.4, -6.0, 5.2), (0.0, 0.0, 0.0, 1.0))], timeout_s=20)
-            elapsed = time.monotonic() - t0
+            goal = system.client.send_move([far])
+            assert gate.entered.wait(20.0), "the plan did not start"
+            entered = time.monotonic()
+            code, message, _ = system.client.wait_result(goal, timeout_s=30)
+            answered = time.monotonic()
             assert code == MotionResponse.PLAN_FAILED, message
-            assert "plan deadline of 0.3 s exceeded" in message
-            assert elapsed < 5.0
+            assert f"plan deadline of {deadline:g} s exceeded" in message
+            assert answered - t0 >= deadline  # the deadline runs from the request, sent after t0
+            assert answered - entered < 10 * deadline  # and fires, the plan being certain not to end first
             wait_for(lambda: not system.planner.busy, 20.0, "the planner to drop the cancelled goal")
+            assert gate.stopped == 1  # the cancel reached the planner and stopped the plan
             # the dynamic parameters were pushed to the planner before the plan
             assert system.planner.get_parameter("num_knots").value == 300
-            assert system.planner.get_parameter("max_time").value == 0.3
+            assert system.planner.get_parameter("max_time").value == deadline
             # the choreographer is back in a waiting state and plans again once the deadline allows it
             results = system.choreographer.set_parameters(
-                to_parameters({"timeout_plan_deadline": 10.0, "plan_num_knots": 30}, {"timeout_plan_deadline": "double"}))
+                to_parameters({"timeout_plan_deadline": 30.0, "plan_num_knots": 30}, {"timeout_plan_deadline": "double"}))
             assert all(r.successful for r in results)
             code2, message2, _ = system.move([GOAL], timeout_s=60)
             assert code2 == MotionResponse.SUCCESS, message2
@@ -156,7 +162,11 @@ def test_motion_goal_errors_get_their_codes():
     with (hard_timeout(90), reserve_domain_id() as lease,
           SimSystem(domain_id=lease.domain_id, record=False, planner_params={"num_knots": 30},
                     simulator_params=FAST_SIM) as system):
-            system.wait_ready()
+            # a second planner whose segment holds the start pose for 1000 s of sim time (100 s of wall
+            # time, longer than this test may run): the first goal is certainly still flying below
+            holder = system.runtime.add(FakePlanner(system.runtime.context, lambda i, p0, q0: Answer(
+                segment=hold(p0, q0, 1000.0, step_s=1.0)), name="holder"))
+            system.wait_ready(planners=["scp", "trapezoidal", "holder"])
             c = system.client
             assert c.wait_result(c.send_move([]), 10)[0] == MotionResponse.UNEXPECTED_EMPTY_STATES
             code, message, _ = c.wait_result(c.send_move([GOAL], frame_id="body"), 10)
@@ -166,85 +176,46 @@ def test_motion_goal_errors_get_their_codes():
             code, message, _ = c.wait_result(c.send_move([((11.2, -6.8, 5.0), (0.0, 0.0, 0.7, 0.7))]), 20)
             assert code == MotionResponse.PLAN_FAILED and "unit quaternion" in message
             # a second goal while the first one flies is refused; then cancel the first one
+            assert system.choreographer.set_parameters([Parameter("planner", value="holder")])[0].successful
             first = c.send_move([GOAL])
             wait_for(lambda: system.choreographer.state.name == "CONTROLLING", 30, "the first goal to fly")
             code, message, _ = c.wait_result(c.send_move([GOAL]), 10)
             assert code == MotionResponse.NOT_IN_WAITING_MODE and "CONTROLLING" in message
             c.cancel(first)
             assert c.wait_result(first, 10)[0] == MotionResponse.CANCELLED
-            assert system.choreographer.state.name == "STOPPED"
+            assert system.choreographer.state.name == "STOPPED" and len(holder.goals) == 1
 
 
-class FakePlanner(Node):
-    """Planner ``fake`` on the standard planner topics, for failure modes the real planners never show.
-
-    ``mode``: ``silent`` (never answers), ``jump`` (first answer: a segment whose setpoints jump
-    0.6 m, which the controller cannot track; later answers: hold the start pose).
-    ``reject``: a parameter name whose every set is refused.
-    """
-
-    def __init__(self, context, mode: str = "silent", reject: str = "") -> None:
-        super().__init__("planner_fake", context=context)
-        for name, default in (("desired_vel", 0.2), ("desired_accel", 0.0175), ("desired_omega", 0.1745),
-                              ("desired_alpha", 0.1745), ("desired_rate", 1.0), ("faceforward", False),
-                              ("max_time", 10.0)):
-            self.declare_parameter(name, default)
-        self.mode, self.reject = mode, reject
-        self.goals: list = []
-        self.cancels: list = []
-        self.add_on_set_parameters_callback(self._on_set)
-        self._status = self.create_publisher(DiagnosticStatus, plan_topic("fake", "status"), RELIABLE)
-        self._result = self.create_publisher(MultiDOFJointTrajectory, plan_topic("fake", "result"), RELIABLE)
-        self.create_subscription(PathMsg, plan_topic("fake", "goal"), self._on_goal, RELIABLE)
-        self.create_subscription(Header, plan_topic("fake", "cancel"), self.cancels.append, RELIABLE)
-        self._register = self.create_publisher(KeyValue, REGISTER_TOPIC, LATCHED)
-        self._register.publish(KeyValue(key="fake", value="fake planner for tests"))
-
-    def _on_set(self, params):
-        bad = [p.name for p in params if p.name == self.reject]
-        if bad:
-            return SetParametersResult(successful=False, reason=f"fake planner refuses {bad[0]}")
-        return SetParametersResult(successful=True)
-
-    def _on_goal(self, msg) -> None:
-        self.goals.append(msg)
-        if self.mode == "silent":
-            return
-        p0, q0 = rc.pose_arrays(msg.poses[0].pose)
-        t = np.arange(0.0, 10.01, 0.5)
-        pos = np.tile(p0, (t.size, 1))
-        if len(self.goals) == 1:
-            pos[1:, 0] += 0.6  # a step the controller lags behind for seconds
-        zeros = np.zeros((t.size, 3))
-        seg = Segment(t, pos, np.tile(q0, (t.size, 1)), zeros, zeros.copy(), zeros.copy(), zeros.copy())
-        self._result.publish(rc.segment_to_msg(seg, msg.header.stamp))
-        values = {"goal_id": str(rc.goal_id_of(msg.header.stamp)), "response": 1, "response_name": "SUCCESS"}
-        self._status.publish(rc.make_status("fake", 0, "fake segment", values))
-
-
-def _fake_system(lease, fake_mode: str, reject: str = "", **chor):
+def _fake_system(lease, answer=None, reject: str = "", on_goal=None, **chor):
     system = SimSystem(domain_id=lease.domain_id, record=False, with_planner=False,
                        choreographer_params={"planner": "fake", **chor}, simulator_params=FAST_SIM)
-    fake = system.runtime.add(FakePlanner(system.runtime.context, fake_mode, reject))
+    fake = system.runtime.add(FakePlanner(system.runtime.context, answer, reject=reject, on_goal=on_goal))
     system.wait_ready(planners=["fake"])
     return system, fake
 
 
 def test_feedback_watchdog_fires_and_cancels_the_planner_goal():
+    """A planner that never answers (nor gives feedback): the watchdog fires, the deadline being far."""
+    watchdog = 1.0
     with hard_timeout(60), reserve_domain_id() as lease:
-        system, fake = _fake_system(lease, "silent", timeout_plan_response=0.5)
+        system, fake = _fake_system(lease, None, timeout_plan_response=watchdog, timeout_plan_deadline=60.0)
         with system:
             t0 = time.monotonic()
-            code, message, _ = system.move([GOAL], timeout_s=20)
-            assert code == MotionResponse.PLAN_FAILED and "(watchdog)" in message, message
-            assert 0.4 < time.monotonic() - t0 < 3.0
+            goal = system.client.send_move([GOAL])
+            wait_for(lambda: fake.goals, 20.0, "the plan request")
+            heard = time.monotonic()
+            code, message, _ = system.client.wait_result(goal, timeout_s=30)
+            answered = time.monotonic()
+            assert code == MotionResponse.PLAN_FAILED and "no feedback or result" in message, message
+            assert "(watchdog)" in message
+            assert answered - t0 >= watchdog and answered - heard < 10 * watchdog
             wait_for(lambda: fake.cancels, 5.0, "the cancel of the planner goal")
             assert fake.cancels[0].stamp == fake.goals[0].header.stamp
 
 
 def test_a_rejected_parameter_push_is_a_plan_failure_with_the_reason():
     with hard_timeout(60), reserve_domain_id() as lease:
-        system, fake = _fake_system(lease, "silent", reject="desired_accel")
+        system, fake = _fake_system(lease, None, reject="desired_accel")
         with system:
             code, message, _ = system.move([GOAL], timeout_s=20)
             assert code == MotionResponse.PLAN_FAILED, message
@@ -254,7 +225,7 @@ def test_a_rejected_parameter_push_is_a_plan_failure_with_the_reason():
 
 def test_tracking_violation_without_and_with_replanning():
     with hard_timeout(90), reserve_domain_id() as lease:
-        system, fake = _fake_system(lease, "jump", tolerance_max_time=0.2)
+        system, fake = _fake_system(lease, jump_then_hold(), tolerance_max_time=0.2)
         with system:
             code, message, _ = system.move([GOAL], timeout_s=30)
             assert code == MotionResponse.TOLERANCE_VIOLATION_POSITION, message
@@ -269,27 +240,56 @@ def test_tracking_violation_without_and_with_replanning():
 
 
 def test_a_replan_without_a_pose_waits_pose_timeout_for_one():
-    """HALTING after a tracking violation, replanning on: the replan starts from a fresh loc/pose.
-    Localization lost during the halt: CANNOT_QUERY_ROBOT_POSE, no earlier than replanning_wait +
-    pose_timeout after the halt, and no replan sent; localization back within that window: the replan
-    flies."""
-    timeout, wait = 2.0, 3.0  # the pose goes stale (2 s) inside the halt's wait (3 s, the largest allowed)
+    """HALTING after a tracking violation, replanning on, localization lost: the replan starts from a
+    fresh loc/pose only. None within pose_timeout after the halt's wait: CANNOT_QUERY_ROBOT_POSE, no
+    replan sent; one within it: the replan flies.
+
+    Machine speed does not enter. The fake planner freezes the simulator's clock before it answers,
+    so the flight cannot reach its step (and the halt) before the test has cut localization and seen
+    loc/pose go stale; only then does sim time run again. The one wall-clock window left is the
+    behaviour itself: the pose comes back 0.2 s into the 3 s that the replan waits for it."""
+    timeout, wait = 3.0, 0.5
     lost = [9.9, -8.0, 3.9, 12.2, -5.8, 6.0]  # 1 m around the start: dead reckoning stays inside
+    first_of_case = {"freeze": False, "jump": False}
+
+    def answer(i, p0, q0):
+        seg = hold(p0, q0, 10.0)
+        if first_of_case["jump"]:  # the case's plan: a step the controller lags behind; its replan: hold
+            first_of_case["jump"] = False
+            seg.position[seg.t >= 1.0, 0] += 0.6
+        return Answer(segment=seg)
+
     with hard_timeout(120), reserve_domain_id() as lease:
-        system, fake = _fake_system(lease, "jump", tolerance_max_time=0.2, enable_replanning=True,
-                                    replanning_wait=wait, pose_timeout=timeout)
+        system = SimSystem(domain_id=lease.domain_id, record=False, with_planner=False, simulator_params=FAST_SIM,
+                           choreographer_params={"planner": "fake", "tolerance_max_time": 0.2,
+                                                 "enable_replanning": True, "replanning_wait": wait,
+                                                 "pose_timeout": timeout})
+        sim, chor, c = system.simulator, system.choreographer, system.client
+
+        def freeze(_msg):
+            if first_of_case["freeze"]:
+                first_of_case["freeze"] = False
+                assert sim.set_parameters(to_parameters({"real_time_factor": 1e-6}))[0].successful
+
+        fake = system.runtime.add(FakePlanner(system.runtime.context, answer, on_goal=freeze))
+        system.wait_ready(planners=["fake"])
         with system:
-            sim, chor, c = system.simulator, system.choreographer, system.client
             for comes_back in (False, True):
-                fake.goals.clear()  # the fake's first answer jumps: a violation, then the halt
+                fake.goals.clear()
                 wait_for(lambda: chor.current_pose() is not None, 10.0, "a fresh loc/pose")
+                first_of_case.update(freeze=True, jump=True)
                 goal = c.send_move([GOAL])
-                wait_for(lambda: chor.state is MotionState.HALTING, 20.0, "the halt after the violation")
-                t_halt = time.monotonic()
+                wait_for(lambda: chor.state is MotionState.CONTROLLING, 20.0, "the flight (sim clock frozen)")
                 assert sim.set_parameters(to_parameters({"lost_regions": lost}))[0].successful
-                wait_for(lambda: chor.current_pose() is None, wait, "loc/pose to go stale during the halt")
+                wait_for(lambda: chor.current_pose() is None, 3 * timeout, "loc/pose to go stale")
+                assert chor.state is MotionState.CONTROLLING  # the frozen flight has not reached its step
+                assert sim.set_parameters(to_parameters({"real_time_factor": FAST_SIM["real_time_factor"]}))[0] \
+                    .successful
+                wait_for(lambda: chor.state is MotionState.HALTING, 20.0, "the halt after the violation")
+                with chor._lock:
+                    wait_until = chor._motion.wait_until  # the halt + replanning_wait (monotonic)
                 if comes_back:
-                    time.sleep(max(0.0, wait + 0.5 - (time.monotonic() - t_halt)))
+                    wait_for(lambda wu=wait_until: time.monotonic() > wu + 0.2, 10.0, "the halt's wait to pass")
                     assert chor.state is MotionState.HALTING  # past its wait, the replan waits for a pose
                     assert len(fake.goals) == 1
                     assert sim.set_parameters(to_parameters({"lost_regions": []}))[0].successful
@@ -300,7 +300,7 @@ def test_a_replan_without_a_pose_waits_pose_timeout_for_one():
                 else:
                     assert code == MotionResponse.CANNOT_QUERY_ROBOT_POSE, message
                     assert "no robot pose to replan from" in message
-                    assert time.monotonic() - t_halt >= wait + timeout - 0.5
+                    assert time.monotonic() >= wait_until + timeout  # it waited pose_timeout for a pose
                     assert len(fake.goals) == 1  # no replan was sent
                     assert sim.set_parameters(to_parameters({"lost_regions": []}))[0].successful
 
