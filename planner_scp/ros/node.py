@@ -23,6 +23,7 @@ snapshotted per goal, so a change takes effect on the next plan.
 
 from __future__ import annotations
 
+import signal
 import sys
 import threading
 import time
@@ -36,9 +37,11 @@ from diagnostic_msgs.msg import KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -64,6 +67,8 @@ from planner_scp.ros.qos import LATCHED, LATCHED_SUB, RELIABLE
 from planner_scp.ros.requests import PlanRequest, Zones, already_there, build_problem, check_request, response_for
 
 FEEDBACK_PERIOD_S = 0.5
+#: how long destroy_node waits for subscribers to acknowledge the unregistration, s
+UNREGISTER_ACK_TIMEOUT_S = 1.0
 _PARAM_TYPES = {"bool": ParameterType.PARAMETER_BOOL, "int": ParameterType.PARAMETER_INTEGER,
                 "double": ParameterType.PARAMETER_DOUBLE, "string": ParameterType.PARAMETER_STRING}
 #: CPython's GIL switch interval in a process that runs the planner (lowered, never raised, when a
@@ -373,6 +378,9 @@ class PlannerNode(Node):
         try:
             with self._pub_lock:
                 self._pub_register.publish(KeyValue(key=PLANNER_NAME, value=""))
+            # delivered before the participant goes: a subscriber that has not acknowledged it yet
+            # would otherwise never see the unregistration
+            self._pub_register.wait_for_all_acked(Duration(seconds=UNREGISTER_ACK_TIMEOUT_S))
         except Exception:  # noqa: BLE001, S110 - the context may already be shut down
             pass
         super().destroy_node()
@@ -401,7 +409,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run planner_scp planner_scp [--ros-args ...]``: run the node until Ctrl-C."""
     argv = list(sys.argv if argv is None else argv)
     domain = configure_loopback()
-    rclpy.init(args=default_params_args(argv))
+    # SIGINT / SIGTERM handled here, not by rclpy: rclpy's handler shuts the context down first, and a
+    # node destroyed after that cannot publish its unregistration any more
+    rclpy.init(args=default_params_args(argv), signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = PlannerNode()
     except ValueError as exc:
@@ -409,15 +419,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 2
     node.get_logger().info(f"DDS on loopback only, ROS_DOMAIN_ID={domain}")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        node.destroy_node()  # unregisters while the context is up
         executor.shutdown()
-        node.destroy_node()
         rclpy.try_shutdown()
     return 0
 
