@@ -77,6 +77,10 @@ LATEST_POSE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durabi
                          history=HistoryPolicy.KEEP_LAST)
 
 TICK_PERIOD_S = 0.05
+#: A parameter-service request unanswered this long is sent again (same values: idempotent). A planner
+#: restarted after a crash is "ready" at once through the dead process's endpoints, which DDS keeps for
+#: its lease (20 s); a request sent before the new process's service matched is lost, not failed.
+SERVICE_RETRY_S = 1.0
 FEEDBACK_PERIOD_S = 1.0
 _KINDS = {"bool": ParameterType.PARAMETER_BOOL, "int": ParameterType.PARAMETER_INTEGER,
           "double": ParameterType.PARAMETER_DOUBLE, "string": ParameterType.PARAMETER_STRING,
@@ -148,6 +152,7 @@ class _Motion:
     pose_deadline: float | None = None  # set while the goal waits for a fresh loc/pose (monotonic s)
     plan_phase: str = ""  # connecting | configuring | waiting
     plan_connect_deadline: float = 0.0
+    plan_request_sent: float = 0.0  # when the last parameter-service request went out (monotonic s)
     plan_deadline: float = 0.0
     plan_last_heard: float = 0.0
     plan_started: float = 0.0
@@ -398,6 +403,13 @@ class ChoreographerNode(Node):
         if not client.ready():
             return
         m.plan_phase = "configuring"
+        self._configure(client)
+
+    def _configure(self, client: PlannerClient) -> None:
+        """Send (again, from the tick, while unanswered) the request of the configuring phase."""
+        m = self._motion
+        assert m is not None
+        m.plan_request_sent = time.monotonic()
         plan_id = m.plan_id
         if client.declared is None:
             fut = client.list_params.call_async(ListParameters.Request())
@@ -428,6 +440,7 @@ class ChoreographerNode(Node):
             m.values["not_pushed"] = ", ".join(skipped)
         req = SetParameters.Request()
         req.parameters = [ParameterMsg(name=k, value=_param_value(v)) for k, v in push.items()]
+        m.plan_request_sent = time.monotonic()
         plan_id = m.plan_id
         names = list(push)
         fut = client.set_params.call_async(req)
@@ -661,6 +674,8 @@ class ChoreographerNode(Node):
             elif self.state in (MotionState.PLANNING, MotionState.REPLANNING):
                 if m.plan_phase == "connecting":
                     self._advance_plan()
+                elif m.plan_phase == "configuring" and now - m.plan_request_sent > SERVICE_RETRY_S:
+                    self._configure(self.planners[m.planner])
                 if m.plan_phase in ("connecting", "configuring") and now > m.plan_connect_deadline:
                     self._plan_failed(f"planner '{m.planner}' did not connect / accept its parameters within "
                                       f"{self._values['timeout_plan_connected']:g} s")
