@@ -6,12 +6,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import yaml
-from ros_helpers import hard_timeout
+from ros_helpers import hard_timeout, wait_for
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -146,7 +145,22 @@ while True:
 """
 
 
+def _flushed(bag: Path, topic: str) -> int:
+    """Messages of ``topic`` that the last flush wrote (metadata.yaml is replaced atomically at each flush)."""
+    try:
+        meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, KeyError, TypeError):
+        return 0
+    return next((t["message_count"] for t in meta["topics_with_message_count"]
+                 if t["topic_metadata"]["name"] == topic), 0)
+
+
 def test_a_recorder_killed_with_sigkill_leaves_a_readable_bag(tmp_path: Path):
+    """Whatever the publishing rate and the machine's speed: every message a flush wrote before the
+    SIGKILL is in the bag, in order, and the bag opens as it is. The kill lands right after the
+    recorder's own periodic flush has been seen twice (the test reads the flushed counts from
+    metadata.yaml, which every flush rewrites)."""
+    bag = tmp_path / "killed"
     with hard_timeout(60), reserve_domain_id() as lease:
         env = loopback_environment(lease.domain_id)
         env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
@@ -154,19 +168,14 @@ def test_a_recorder_killed_with_sigkill_leaves_a_readable_bag(tmp_path: Path):
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         try:
             assert proc.stdout.readline().strip() == "READY"
-            t0 = time.monotonic()
-            last = -1
-            for line in proc.stdout:
-                last = int(line)
-                if time.monotonic() - t0 > 3.0:
-                    break
+            first = wait_for(lambda: _flushed(bag, "/loc/pose"), 30.0, "a first flush with poses")
+            flushed = wait_for(lambda: (n := _flushed(bag, "/loc/pose")) > first and n, 30.0, "a second flush")
         finally:
             proc.send_signal(signal.SIGKILL)
             proc.wait(10)
-        published = last + 1
-        xs = [m.pose.position.x for m in read(tmp_path / "killed")["/loc/pose"]]  # opens as it is, no repair
-        assert xs == [float(i) for i in range(len(xs))]  # in order, nothing missing in the middle
-        # everything but the last flush period (1 s at ~45 Hz, plus a little scheduling slack)
-        assert len(xs) >= published - 75, (len(xs), published)
-        meta = yaml.safe_load((tmp_path / "killed" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        assert meta["custom_data"]["complete"] == "false"
+        published = int(proc.stdout.read().split()[-1]) + 1  # the child prints each index it publishes
+    xs = [m.pose.position.x for m in read(bag)["/loc/pose"]]  # opens as it is, no repair
+    assert xs == [float(i) for i in range(len(xs))]  # in order, nothing missing in the middle
+    assert flushed <= len(xs) <= published, (flushed, len(xs), published)  # all that was flushed survived
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["custom_data"]["complete"] == "false"

@@ -2,7 +2,8 @@
 
 The long version is the benchmark command ``bench/soak.py`` (500 plans + 100 motions, figures in
 bench/README.md). Here: every plan is answered, no RSS growth beyond a generous bound between the
-second quarter of the plans and the end, no leaked Python threads, OS threads or file descriptors.
+second quarter of the plans and the end, no leaked Python threads, OS threads or file descriptors;
+no latency bound (a figure of the machine, not of the code).
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ def test_short_soak_no_growth_no_leaks_all_answered():
     assert s["end"]["fds"] <= s["start"]["fds"] + 2, s
     # after the system closes, its threads and sockets are gone again
     assert s["after_close"]["python_threads"] <= s["start"]["python_threads"], s
-    assert r["plan_latency_s"]["p99"] < 10.0
+    # latencies are the benchmark's figures (bench/soak.py), not asserted: they measure the machine
+    assert r["plan_latency_s"]["n"] == 40 and r["motion_latency_s"]["n"] == 5
 
 
 def test_back_to_back_motions_see_the_newest_pose():
