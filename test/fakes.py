@@ -7,6 +7,7 @@
 * :class:`PlanGate`: wraps the real :func:`planner_scp.scp.gusto.plan` so that the plans it selects
   cannot finish: they wait until the node stops them (preempt, cancel, shutdown) or the test releases
   them. Used where a test needs "a plan that is still running", instead of a plan that is merely slow.
+  It can also make every SCP iteration last a set time (a time budget certain to run out).
 * :data:`BLOCKING_PLANNER`: the same for a planner node in its own process (``python -c``).
 * :func:`segment` and :func:`hold`: segments for the fake planner.
 """
@@ -148,11 +149,13 @@ class PlanGate:
     planner runs (and stops at once where it was asked to). ``entered`` is set when a plan blocks.
     """
 
-    def __init__(self, monkeypatch: Any, block: Callable[[Any], bool] = lambda problem: True) -> None:
-        import planner_scp.scp.gusto as gusto
+    def __init__(self, monkeypatch: Any, block: Callable[[Any], bool] = lambda problem: True,
+                 iteration_delay_s: float = 0.0) -> None:
+        from planner_scp.scp import gusto
 
         self._real = gusto.plan
         self.block = block
+        self.iteration_delay_s = iteration_delay_s  # each SCP iteration of every plan takes this much longer
         self.entered = threading.Event()
         self.released = threading.Event()
         self.blocked: list = []  # problems that blocked
@@ -169,6 +172,14 @@ class PlanGate:
                     self.stopped += 1
                     break
                 time.sleep(0.005)
+        if self.iteration_delay_s > 0:
+            callback = kwargs.get("callback")
+
+            def slow(record: Any) -> None:
+                time.sleep(self.iteration_delay_s)
+                if callback is not None:
+                    callback(record)
+            kwargs["callback"] = slow
         return self._real(problem, *args, **kwargs)
 
     def release(self) -> None:

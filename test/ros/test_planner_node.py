@@ -195,6 +195,18 @@ def test_preempt_and_cancel(monkeypatch):
         assert len(h.statuses(slow2)) == 1 and len(h.statuses(slow)) == 1
 
 
+def test_the_plan_budget_stops_the_solver(monkeypatch):
+    """max_time is GuSTO's time_limit_s: with every SCP iteration made to last 0.5 s (PlanGate) and a
+    0.2 s budget, the loop stops before its second iteration whatever the machine's speed."""
+    PlanGate(monkeypatch, block=lambda problem: False, iteration_delay_s=0.5)
+    with hard_timeout(60), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, num_knots=30, max_time=0.2, initial_guess="cold")
+        st, seg = h.answer(h.send([START, FAR_GOAL]))
+        assert st["response_name"] == "NO_PATH_EXISTS" and seg is None, st
+        assert "time limit 0.2 s reached after 1 SCP iterations" in st["_message"], st
+        assert st["scp_iterations"] == "1" and st["plan_status"] == "max_iterations"
+
+
 def test_parameters_take_effect_and_bad_values_are_rejected():
     with hard_timeout(60), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
         h = Harness(rt, num_knots=30)

@@ -2,6 +2,7 @@
 
 import itertools
 import math
+import time
 
 import numpy as np
 import pytest
@@ -141,6 +142,22 @@ def test_cancel_stops_between_iterations(iss_rotation):
     calls = []
     res = plan(iss_rotation, should_stop=lambda: len(calls) >= 1, callback=calls.append)
     assert res.status is PlanStatus.CANCELLED and res.scp_iterations == 1
+
+
+def test_time_limit_stops_between_iterations(iss_rotation):
+    """time_limit_s is checked before each SCP iteration: a first iteration made to outlast the limit
+    (its callback sleeps 0.2 s against 0.05 s) is the only one, whatever the machine's speed."""
+    calls = []
+
+    def slow(rec):
+        calls.append(rec)
+        time.sleep(0.2)
+
+    res = plan(iss_rotation, GustoConfig(time_limit_s=0.05), initial_guess="cold", callback=slow)
+    assert res.status is PlanStatus.MAX_ITERATIONS and "time limit 0.05 s reached after 1 SCP iterations" in res.message
+    assert res.scp_iterations == 1 and len(calls) == 1
+    unlimited = plan(iss_rotation, GustoConfig(), initial_guess="cold")
+    assert unlimited.solved and unlimited.scp_iterations > 1  # the limit, not convergence, stopped it
 
 
 def test_stored_solution_regression(iss):
