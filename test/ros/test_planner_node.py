@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from fakes import PlanGate
 from nav_msgs.msg import Path
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from fakes import PlanGate
 from ros_helpers import FAR_GOAL, GOAL, START, hard_timeout, make_collector, wait_for
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
