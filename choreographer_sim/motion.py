@@ -45,7 +45,7 @@ def _positive(v: Any) -> str | None:
 def _env(v: Any) -> str | None:
     try:
         load_environment(v)
-    except (ProblemError, FileNotFoundError) as exc:
+    except (ProblemError, OSError, ValueError) as exc:  # OSError: e.g. a name too long for a file
         return f"cannot load environment '{v}': {exc}"
     return None
 

@@ -241,7 +241,7 @@ class ChoreographerNode(Node):
         if any(p.name in ("zones_file", "keepout_boxes", "environment") for p in params):
             try:
                 self._build_zones(candidate)
-            except (ProblemError, FileNotFoundError) as exc:
+            except (ProblemError, OSError, ValueError) as exc:
                 return SetParametersResult(successful=False, reason=f"zones: {exc}")
         return SetParametersResult(successful=True)
 

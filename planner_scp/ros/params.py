@@ -88,7 +88,7 @@ def _one_of(options: Sequence[str]) -> Callable[[Any], str | None]:
 def _check_environment(v: Any) -> str | None:
     try:
         load_environment(v)
-    except (ProblemError, FileNotFoundError) as exc:
+    except (ProblemError, OSError, ValueError) as exc:  # OSError: e.g. a name too long for a file
         return f"cannot load environment '{v}': {exc}"
     return None
 
