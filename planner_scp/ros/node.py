@@ -13,6 +13,10 @@ Topics (relative to the node's namespace; see README "Topics" for the message la
 ``mob/mapper/zones``                        visualization_msgs/MarkerArray (sub.)    keep-in / keep-out CUBEs
 ==========================================  =======================================  ======================
 
+Status and segment: a segment (SUCCESS, or ALREADY_THERE's one-point hold) is published on
+``plan/result`` before the goal's status, and the status names its point count (``segment_points``);
+a client joins the two by goal id (docs/ros_interface.md, "Joining a goal's status and its segment").
+
 Threading: subscriptions, the feedback timer and parameter callbacks run on whatever executor
 spins the node; solving runs on the node's own worker thread, so cancel requests, new goals and
 parameter changes are served while GuSTO works. A new goal preempts the running one (its status
