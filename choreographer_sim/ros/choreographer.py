@@ -29,6 +29,8 @@ A MOVE (Astrobee's FSM, transitions [4] [5] [6] [8] [11] [12]; replanning [9] [1
    then publishes the request. Deadline ``timeout_plan_deadline`` and watchdog
    ``timeout_plan_response`` (no feedback/status/result for that long) both cancel the planner goal
    and end in PLAN_FAILED. Any planner response <= 0 is PLAN_FAILED with the planner's message.
+   A success is joined with its segment by goal id and ``segment_points`` (docs/ros_interface.md,
+   "Joining a goal's status and its segment"): the segment may arrive before or after its status.
 3. Validation (``enable_validation``): :func:`choreographer_sim.validation.check_segment` ->
    VIOLATES_* codes; the robot does not move.
 4. CONTROLLING: the segment is flown by the simulator's controller from now; position/attitude
