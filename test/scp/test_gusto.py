@@ -14,7 +14,6 @@ from planner_scp.core.quaternion import from_axis_angle, yaw_quaternion
 from planner_scp.core.result import PlanStatus
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
-from planner_scp.scp.qp.subproblem import ConvexSubproblem
 
 
 def _run(problem, **cfg):
@@ -68,22 +67,40 @@ def test_penalty_resets_to_omega0_once_feasible(iss_obstacle):
         assert nxt.penalty == pytest.approx(expected)
 
 
-def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle):
-    holder = {}
-    original = ConvexSubproblem.update
+def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle, monkeypatch):
+    """Watched where it matters, at OSQP: one set-up per plan, then every QP of the plan is solved in
+    that same workspace after in-place updates whose constraint values (``Ax``) have the set-up's
+    sparsity (its nnz) and change as the linearisation moves; never a second set-up."""
+    import osqp
 
-    def spy(self, lin, delta, omega, **kwargs):
-        holder.setdefault("nnz", set()).add(self.values.vals.size)
-        holder.setdefault("arrays", set()).add((id(self.layout), id(self.values.vals)))
-        return original(self, lin, delta, omega, **kwargs)
+    setups, updates, solves = [], [], []
+    real_setup, real_update, real_solve = osqp.OSQP.setup, osqp.OSQP.update, osqp.OSQP.solve
 
-    ConvexSubproblem.update = spy
-    try:
-        res = plan(iss_obstacle)
-    finally:
-        ConvexSubproblem.update = original
-    assert res.solved and len(holder["nnz"]) == 1
-    assert len(holder["arrays"]) == 1  # one layout and one value array, rewritten in place
+    def setup(self, P, q, A, l, u, **settings):
+        setups.append((id(self), A.nnz, np.array(A.data, copy=True)))
+        return real_setup(self, P, q, A, l, u, **settings)
+
+    def update(self, **values):
+        updates.append((id(self), {k: np.array(v, copy=True) for k, v in values.items()}))
+        return real_update(self, **values)
+
+    def solve(self, *args, **kwargs):
+        solves.append(id(self))
+        return real_solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(osqp.OSQP, "setup", setup)
+    monkeypatch.setattr(osqp.OSQP, "update", update)
+    monkeypatch.setattr(osqp.OSQP, "solve", solve)
+    res = plan(iss_obstacle, initial_guess="cold")
+    assert res.solved and res.scp_iterations >= 2, res.message
+    assert len(setups) == 1, f"{len(setups)} OSQP set-ups in one plan"
+    (workspace, nnz, a0), = setups
+    assert len(solves) >= 2 and set(solves) == {workspace}  # every QP in the one workspace
+    assert updates and {w for w, _ in updates} == {workspace}
+    ax = [v["Ax"] for _, v in updates if "Ax" in v]
+    assert ax, "no update of the constraint values: the linearisation never reached OSQP"
+    assert all(a.shape == (nnz,) for a in ax)  # the same pattern
+    assert any(not np.array_equal(a, a0) for a in ax)  # new values in it
 
 
 @pytest.mark.parametrize("name", ["iss_translation", "iss_rotation", "iss_obstacle"])
