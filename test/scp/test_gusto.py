@@ -1,7 +1,6 @@
 """GuSTO: Algorithm 1's accept/reject logic and Delta/omega updates, and end-to-end solves."""
 
 import itertools
-import math
 import time
 
 import numpy as np
@@ -10,7 +9,7 @@ from conftest import make_problem
 from independent_check import assert_feasible
 
 from planner_scp.core.errors import ProblemError
-from planner_scp.core.quaternion import from_axis_angle, yaw_quaternion
+from planner_scp.core.quaternion import yaw_quaternion
 from planner_scp.core.result import PlanStatus
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
@@ -177,14 +176,30 @@ def test_time_limit_stops_between_iterations(iss_rotation):
     assert unlimited.solved and unlimited.scp_iterations > 1  # the limit, not convergence, stopped it
 
 
-def test_stored_solution_regression(iss):
-    """Cost and shape of a fixed problem, against values stored when the solver was validated
-    (and cross-checked with IPOPT in bench/), so a silent change of optimum is caught."""
-    pb = make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85], q1=from_axis_angle([0, 0, 1], math.pi / 2),
-                      obstacles=[([10.7, -7.2, 4.6], [11.1, -6.8, 5.1])], num_knots=50)
+def test_stored_solution_regression():
+    """A fixed problem (a box across the straight line, a quarter turn) against an independent optimum:
+    the CasADi + IPOPT peer's solution of the same discretisation stored in test/data/ipopt_reference.json
+    (written by test/data/ipopt_reference.py, not by GuSTO). GuSTO's plan must pass the independent
+    check, go round the box the same way and cost within 1 % of that optimum (a converged plan of this
+    solver, whatever its iteration counts; 0.07 % when the file was written). Below the optimum by more
+    than the tolerances allow would mean constraints were not met."""
+    import json
+    import sys
+    from pathlib import Path
+
+    data_dir = Path(__file__).resolve().parents[1] / "data"
+    sys.path.insert(0, str(data_dir))
+    from ipopt_reference import build
+
+    ref = json.loads((data_dir / "ipopt_reference.json").read_text())
+    pb = build(ref["problem"])
     res = plan(pb)
-    assert res.solved
-    stored_cost = 0.1383412
-    assert res.cost == pytest.approx(stored_cost, rel=2e-3)
+    assert res.solved, res.message
+    assert_feasible(pb, res.trajectory)
+    optimum = ref["cost"]
+    assert optimum * (1 - 2e-3) <= res.cost <= optimum * 1.01, (res.cost, optimum)
+    # the same local optimum: the path within a few centimetres of IPOPT's at every knot
+    gap = np.linalg.norm(res.trajectory.x[:, :3] - np.asarray(ref["positions"]), axis=1)
+    assert float(np.max(gap)) < 0.05, float(np.max(gap))
     mid = res.trajectory.x[25, :3]
     assert np.linalg.norm(mid[[0, 2]] - np.array([10.9, 4.85])) > 0.3  # it went around the box
