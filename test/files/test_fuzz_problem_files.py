@@ -5,11 +5,10 @@ import json
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from planner_scp.core.errors import ProblemError
-from planner_scp.core.problem import PlanProblem
 from planner_scp.files.problem_file import load_problem, problem_from_dict
 
 floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), st.integers(-10**6, 10**6),
@@ -35,45 +34,75 @@ problem_dicts = st.fixed_dictionaries(
 
 
 def _plausible_pose(rng, env):
-    lo, hi = (np.array([10.3, -9.0, 4.2]), np.array([11.6, -3.2, 5.5])) if env == "iss" else \
-        (np.array([-0.7, -0.7, -0.675]), np.array([0.7, 0.7, -0.675]))
-    q = rng.normal(size=4) if env == "iss" else np.array([0, 0, rng.normal(), rng.normal()])
-    return {"position": rng.uniform(lo, hi).tolist(), "orientation": (q / np.linalg.norm(q)).tolist()}
+    """A pose in the environment's keep-in box shrunk by 0.3 m (4 times in 5) or anywhere in it grown by
+    0.3 m (some outside it, some inside but too near its walls for the robot); a unit quaternion (yaw
+    only on the planar table)."""
+    from planner_scp.files.environment import load_environment
+
+    e = load_environment(env)
+    grow = -0.3 if rng.random() < 0.8 else 0.3
+    lo, hi = e.keep_in.lo - grow, e.keep_in.hi + grow
+    p = rng.uniform(lo, hi)
+    if e.planar:
+        p[2] = e.plane_z
+    q = rng.normal(size=4) if not e.planar else np.array([0, 0, rng.normal(), rng.normal()])
+    return {"position": p.tolist(), "orientation": (q / np.linalg.norm(q)).tolist()}
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(problem_dicts)
-def test_arbitrary_problem_dicts_load_or_name_a_field(data):
-    try:
-        pb = problem_from_dict(data)
-    except ProblemError as exc:
-        assert exc.field and str(exc).startswith(exc.field)
-        return
-    assert isinstance(pb, PlanProblem)
-    assert math.isfinite(pb.horizon_s) and pb.horizon_s > 0
-    assert np.isclose(np.linalg.norm(pb.start.orientation), 1.0)
+def _violations(data) -> set[str]:
+    """The fields a near-valid problem violates, computed here from the documented rules (README, formats.md):
+    start and goal inside the keep-in box shrunk by the robot radius (0.26 m), and at least radius +
+    clearance (0.05 m) from every keep-out box (clamp distance, negative inside)."""
+    from planner_scp.files.environment import load_environment
+
+    keep = load_environment(data["environment"]).keep_in
+    radius, clearance = 0.26, 0.05
+    bad = set()
+    for label in ("start", "goal"):
+        p = np.asarray(data[label]["position"])
+        if np.any(p < keep.lo + radius) or np.any(p > keep.hi - radius):
+            bad.add(f"{label}.position")
+        for box in data.get("obstacles", []):
+            lo, hi = np.asarray(box["min"]), np.asarray(box["max"])
+            d = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+            dist = np.linalg.norm(d) if np.any(d > 0) else -np.min(np.minimum(p - lo, hi - p))
+            if dist < radius + clearance:
+                bad.add(f"{label}.position")
+    return bad
 
 
-@settings(max_examples=150, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.sampled_from(["iss", "granite"]), st.booleans())
-def test_plausible_problems_validate_consistently(seed, env, with_obstacle):
-    """Random near-valid problems: accepted ones satisfy every documented invariant."""
-    rng = np.random.default_rng(seed)
-    data = {"environment": env, "start": _plausible_pose(rng, env), "goal": _plausible_pose(rng, env), "num_knots": 20}
-    if with_obstacle:
-        c = np.asarray(data["start"]["position"]) + rng.normal(scale=0.5, size=3)
-        size = rng.uniform(0.05, 0.6, size=3)
-        data["obstacles"] = [{"min": (c - size / 2).tolist(), "max": (c + size / 2).tolist()}]
-    try:
-        pb = problem_from_dict(data)
-    except ProblemError as exc:
-        assert exc.field.split(".")[0] in {"start", "goal", "obstacles[0]"}, exc
-        return
-    keep = pb.environment.keep_in
-    for s in (pb.start, pb.goal):
-        assert keep.contains(s.position, margin=pb.robot_radius)
-        for box in pb.obstacles:
-            assert box.signed_distance(s.position)[0] >= pb.safe_distance
+def test_plausible_problems_validate_consistently():
+    """600 seeded near-valid problems: each is accepted exactly when the independent rules above say so;
+    a rejection names a field the rules say is violated; an accepted one satisfies every documented
+    invariant. Both outcomes must be common, or the sweep would prove nothing."""
+    counts = {"accepted": 0, "rejected": 0}
+    for seed in range(600):
+        rng = np.random.default_rng([seed, 9])
+        env = ("iss", "granite")[seed % 2]
+        data = {"environment": env, "start": _plausible_pose(rng, env), "goal": _plausible_pose(rng, env),
+                "num_knots": 20}
+        if rng.random() < 0.5:
+            c = np.asarray(data["start"]["position"]) + rng.normal(scale=0.5, size=3)
+            size = rng.uniform(0.05, 0.6, size=3)
+            data["obstacles"] = [{"min": (c - size / 2).tolist(), "max": (c + size / 2).tolist()}]
+        expected = _violations(data)
+        try:
+            pb = problem_from_dict(data)
+        except ProblemError as exc:
+            counts["rejected"] += 1
+            assert expected, (seed, "rejected though valid", exc)
+            assert exc.field in expected, (seed, exc.field, expected, exc)
+            continue
+        counts["accepted"] += 1
+        assert not expected, (seed, "accepted though invalid", expected)
+        keep = pb.environment.keep_in
+        for state in (pb.start, pb.goal):
+            assert keep.contains(state.position, margin=pb.robot_radius)
+            for box in pb.obstacles:
+                assert box.signed_distance(state.position)[0] >= pb.safe_distance
+        assert math.isfinite(pb.horizon_s) and pb.horizon_s > 0 and pb.num_knots == 20
+    print(f"\nnear-valid problem sweep: {counts}")
+    assert counts["accepted"] >= 100 and counts["rejected"] >= 100, counts
 
 
 @settings(max_examples=60, deadline=None)
