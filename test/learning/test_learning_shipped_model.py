@@ -1,4 +1,6 @@
-"""The trained model shipped in planner_scp/models: loads safely, warm-starts GuSTO to convergence."""
+"""The trained model shipped in planner_scp/models: loads safely, warm-starts GuSTO to convergence, and
+predicts held-out solutions (problems of a seed the training set never drew) far better than the
+straight line. The model is part of the package: missing, these tests fail, they do not skip."""
 
 from __future__ import annotations
 
@@ -12,7 +14,15 @@ from planner_scp.files.resources import models_dir
 from planner_scp.learning.offline.sampler import sample_problem
 
 DEFAULT = models_dir() / "default"
-pytestmark = pytest.mark.skipif(not DEFAULT.with_suffix(".pt").exists(), reason="no shipped model")
+#: the training set is seed 1 (test/data/learning_dataset_sample/README.md), the held-out evaluations
+#: of bench/learning seed 1000; this one is neither
+HELD_OUT_SEED = 777
+
+
+def test_the_model_is_shipped():
+    for suffix in (".pt", ".json"):
+        assert DEFAULT.with_suffix(suffix).is_file(), f"{DEFAULT.with_suffix(suffix)} is missing from the package"
+    assert (models_dir() / "default_ood.npz").is_file()
 
 
 def test_shipped_model_files_are_plain_tensors_and_documented():
@@ -69,17 +79,39 @@ def test_granite_and_obstacle_warm_starts_converge():
             assert np.allclose(result.initial_trajectory.x[:, 2], p.environment.plane_z)
 
 
-def test_shipped_model_is_closer_to_real_solutions_than_cold():
-    """On the committed dataset sample (training data), predictions beat the straight line by far."""
+def test_cubic_fit_represents_solutions():
+    """The targets the network learns (cubics in normalised time) represent real solutions well."""
     from planner_scp.learning.offline.dataset import load
-    from planner_scp.learning.offline.train import build_targets, cold_errors, trajectory_errors
-    from planner_scp.learning.runtime.warm_start import load_cached
+    from planner_scp.learning.offline.train import build_targets, trajectory_errors
 
     data = load(Path(__file__).resolve().parents[1] / "data" / "learning_dataset_sample")
-    inputs, targets = build_targets(data)
+    _, targets = build_targets(data)
     fit = trajectory_errors(data, targets)
-    net = trajectory_errors(data, load_cached().predict(inputs))
-    cold = cold_errors(data)
-    assert fit["position_rms_m"] < 0.05 and fit["attitude_rms_rad"] < 0.05  # a cubic represents solutions well
-    assert net["position_rms_m"] < 0.5 * cold["position_rms_m"]
-    assert net["attitude_rms_rad"] < 0.7 * cold["attitude_rms_rad"]
+    assert fit["position_rms_m"] < 0.05 and fit["attitude_rms_rad"] < 0.05
+
+
+@pytest.mark.parametrize(("env", "category"), [("iss", "Trans+RotOnly"), ("iss", "Obs_Seen"),
+                                               ("granite", "Trans+RotOnly"), ("granite", "Obs_Seen")])
+def test_shipped_model_predicts_held_out_solutions_better_than_cold(env, category):
+    """Held-out problems (seed 777) solved cold by GuSTO at the training grid (N = 40): the network's
+    guess is far nearer those solutions than the straight line, in position and in attitude (RMS over
+    the knots; measured when written: position 0.08-0.41x, attitude 0.32-0.39x the cold guess's)."""
+    from planner_scp.core.quaternion import angle_between
+    from planner_scp.guesses.cold import cold_guess
+    from planner_scp.learning.runtime.warm_start import nn_guess
+    from planner_scp.scp.gusto import plan
+
+    nn_err, cold_err = [], []
+    for i in range(6):
+        p = sample_problem(env, category, HELD_OUT_SEED, i, num_knots=40).problem
+        sol = plan(p, initial_guess="cold")
+        assert sol.solved, sol.message
+        x = sol.trajectory.x
+        for guess, out in ((nn_guess(p), nn_err), (cold_guess(p), cold_err)):
+            pos = np.sqrt(np.mean(np.sum((guess.x[:, :3] - x[:, :3]) ** 2, axis=1)))
+            att = np.sqrt(np.mean(np.asarray(angle_between(guess.x[:, 6:10], x[:, 6:10])) ** 2))
+            out.append((pos, att))
+    nn_pos, nn_att = np.mean(nn_err, axis=0)
+    cold_pos, cold_att = np.mean(cold_err, axis=0)
+    assert nn_pos < 0.5 * cold_pos, (nn_pos, cold_pos)
+    assert nn_att < 0.7 * cold_att, (nn_att, cold_att)
