@@ -27,11 +27,27 @@ def test_calibrated_threshold_flags_ood_obstacles_not_training_ones(tmp_path):
     assert np.median(unseen) > np.median(seen)
 
 
-def test_unknown_environment_is_ood_and_auto_drops_an_ood_network_guess(iss_obstacle, monkeypatch):
-    empty = ood.OODDetectorSet({})
-    assert empty.is_ood(iss_obstacle)
-    monkeypatch.setattr(ood, "default_detector", lambda path=None: empty)
-    kinds = [k for k, _ in auto_guess.candidates(iss_obstacle)]
+def test_unknown_environment_is_ood_and_auto_drops_an_ood_network_guess(tmp_path):
+    """The shipped detector, unmocked: a problem it accepts in the ISS keeps the network's candidate in
+    ``auto``; the very same problem in an environment the detector was never fitted for (the ISS file
+    under another name) is out of distribution, and ``auto`` offers only its own candidates."""
+    from dataclasses import replace
+
+    from planner_scp.files.environment import load_environment
+    from planner_scp.files.resources import config_dir
+
+    det = ood.default_detector()
+    assert det is not None
+    seen = next(s.problem for s in sample_set("iss", ("Obs_Seen",), 20, seed=4242, num_knots=10)
+                if not det.is_ood(s.problem))
+    kinds = [k for k, _ in auto_guess.candidates(seen)]
+    assert "nn" in kinds  # in distribution: the network is a candidate
+    text = (config_dir() / "environments" / "iss.yaml").read_text().replace("name: iss\n", "name: iss_unfitted\n", 1)
+    (tmp_path / "iss_unfitted.yaml").write_text(text)
+    elsewhere = replace(seen, environment=load_environment(tmp_path / "iss_unfitted.yaml"))
+    assert elsewhere.environment.name == "iss_unfitted"
+    assert det.is_ood(elsewhere) and det.problem_score(elsewhere) == np.inf
+    kinds = [k for k, _ in auto_guess.candidates(elsewhere)]
     assert "nn" not in kinds and {"cold", "geometric"} <= set(kinds)
 
 
