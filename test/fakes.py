@@ -63,6 +63,8 @@ class Answer:
     segment: Segment | None = None
     status_first: bool = False  # publish the status before the segment (the order DDS may deliver anyway)
     gate: threading.Event | None = None  # answer only once this is set
+    segment_gate: threading.Event | None = None  # the status at once, the segment only once this is set
+    send_segment: bool = True  # False: the status names a segment that never comes
     segment_points: int | None = None  # what the status claims (default: the segment's own count)
     values: dict[str, Any] = field(default_factory=dict)
 
@@ -121,11 +123,15 @@ class FakePlanner(Node):
         ans = self.answer(index, p0, q0)
         if ans is None:
             return
-        if ans.gate is None:
+        if ans.gate is None and ans.segment_gate is None:
             self._publish(msg.header.stamp, ans)
         else:  # later, from a thread of its own: the executor stays free
-            threading.Thread(target=lambda: (ans.gate.wait(), self._publish(msg.header.stamp, ans)),
-                             daemon=True).start()
+            threading.Thread(target=self._publish_later, args=(msg.header.stamp, ans), daemon=True).start()
+
+    def _publish_later(self, stamp: Any, ans: Answer) -> None:
+        if ans.gate is not None:
+            ans.gate.wait()
+        self._publish(stamp, ans)
 
     def _publish(self, stamp: Any, ans: Answer) -> None:
         values: dict[str, Any] = {"goal_id": str(rc.goal_id_of(stamp)), "response": ans.code,
@@ -133,11 +139,14 @@ class FakePlanner(Node):
         if ans.segment is not None:
             values["segment_points"] = len(ans.segment) if ans.segment_points is None else ans.segment_points
         status = rc.make_status(plan_topic(self.name, "status"), 0 if ans.code > 0 else 2, ans.message, values)
-        if ans.status_first:
+        status_first = ans.status_first or ans.segment_gate is not None
+        if status_first:
             self._status.publish(status)
-        if ans.segment is not None:
+        if ans.segment_gate is not None:
+            ans.segment_gate.wait()
+        if ans.segment is not None and ans.send_segment:
             self._result.publish(rc.segment_to_msg(ans.segment, stamp))
-        if not ans.status_first:
+        if not status_first:
             self._status.publish(status)
 
 
