@@ -15,6 +15,13 @@ quarter of the motions. Latency percentiles (p50/p90/p99) are reported per quart
 
     nice -n 10 .venv/bin/python bench/soak.py --plans 500 --motions 100 -o bench/results/soak.json \\
         --readme bench/README.md
+
+On the flight's grid (issue 23): N cycles through 400, 500, 600, 700, 800 for the plans and for the
+motions' plans (``--num-knots-range``), no time budget on the direct plans, figures per N::
+
+    nice -n 10 .venv/bin/python bench/soak.py --plans 100 --motions 50 --num-knots-range 400 800 \\
+        --plan-budget 0 --plan-timeout 300 --motion-timeout 600 --rtf 50 \\
+        -o bench/results/soak_flight_grid.json --readme bench/README.md
 """
 
 from __future__ import annotations
@@ -110,7 +117,7 @@ class PlanClient:
 
         self.rc = rc
         self.cond = threading.Condition()
-        self.statuses: dict[str, tuple[int, str, float]] = {}
+        self.statuses: dict[str, tuple[int, str, float, dict[str, str]]] = {}
         self.node = runtime.add(rclpy.create_node("soak_plan_client", context=runtime.context))
         from nav_msgs.msg import Path as PathMsg
 
@@ -121,14 +128,14 @@ class PlanClient:
     def _on_status(self, msg: Any) -> None:
         v = self.rc.status_values(msg)
         with self.cond:
-            self.statuses[v.get("goal_id", "")] = (int(v.get("response", "-999")), msg.message, time.monotonic())
+            self.statuses[v.get("goal_id", "")] = (int(v.get("response", "-999")), msg.message, time.monotonic(), v)
             self.cond.notify_all()
 
     def connected(self) -> bool:
         return self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0
 
-    def plan(self, start: tuple, goal: tuple, timeout_s: float) -> tuple[int, str, float]:
-        """(response, message, latency s) of one plan; response -999 on timeout."""
+    def plan(self, start: tuple, goal: tuple, timeout_s: float) -> tuple[int, str, float, dict[str, str]]:
+        """(response, message, latency s, status values) of one plan; response -999 on timeout."""
         self._ns = max(self._ns + 1_000, time.time_ns())
         stamp = self.rc.ns_to_stamp(self._ns)
         gid = str(self.rc.goal_id_of(stamp))
@@ -138,17 +145,32 @@ class PlanClient:
             while gid not in self.statuses:
                 left = t0 + timeout_s - time.monotonic()
                 if left <= 0:
-                    return -999, "no status (timeout)", timeout_s
+                    return -999, "no status (timeout)", timeout_s, {}
                 self.cond.wait(min(left, 0.1))
-            code, message, t1 = self.statuses.pop(gid)
-        return code, message, t1 - t0
+            code, message, t1, values = self.statuses.pop(gid)
+        return code, message, t1 - t0, values
 
 
-def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: float = 50.0, seed: int = 7,
-             plan_timeout_s: float = 30.0, motion_timeout_s: float = 60.0, log: Any = None) -> dict[str, Any]:
-    """Run the soak (see the module docstring) and return the figures."""
+def knots_schedule(count: int, num_knots: int | tuple[int, int], seed: int) -> list[int]:
+    """N of each of ``count`` operations: ``num_knots`` itself, or for a range (lo, hi) the five values
+    lo, ..., hi evenly spaced, each equally often, in a seeded order."""
+    if isinstance(num_knots, int):
+        return [num_knots] * count
+    grid = [int(np.rint(v)) for v in np.linspace(num_knots[0], num_knots[1], 5)]
+    out = [grid[i % len(grid)] for i in range(count)]
+    np.random.default_rng([seed, 23]).shuffle(out)
+    return out
+
+
+def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int | tuple[int, int] = 20, rtf: float = 50.0,
+             seed: int = 7, plan_timeout_s: float = 30.0, motion_timeout_s: float = 60.0,
+             plan_budget_s: float = 10.0, log: Any = None) -> dict[str, Any]:
+    """Run the soak (see the module docstring) and return the figures. ``num_knots``: one N, or a range
+    (lo, hi) whose five evenly spaced values the plans and the motions cycle through (the flight grid:
+    400-800); ``plan_budget_s``: the planner's ``max_time`` for the direct plans and the choreographer's
+    deadline (pushed as ``max_time``) for the motions' plans (0: none for the direct plans)."""
     from choreographer_sim.codes import MotionResponse
-    from choreographer_sim.ros.system import SimSystem
+    from choreographer_sim.ros.system import SimSystem, to_parameters
 
     say = log or (lambda s: None)
     samples: dict[str, dict[str, float]] = {}
@@ -158,11 +180,16 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: 
     motion_lat: list[float] = []
     motion_codes: dict[str, int] = {}
     motion_fail_examples: list[str] = []
+    plan_records: list[dict[str, Any]] = []
+    plan_knots = knots_schedule(plans, num_knots, seed)
+    motion_knots = knots_schedule(motions, num_knots, seed + 1)
+    first_n = num_knots if isinstance(num_knots, int) else num_knots[0]
+    deadline = plan_budget_s if plan_budget_s > 0 else 3600.0
     t_begin = time.monotonic()
     with reserve_domain_id() as lease, SimSystem(
-            domain_id=lease.domain_id, record=False, planner_params={"num_knots": num_knots},
+            domain_id=lease.domain_id, record=False, planner_params={"num_knots": first_n, "max_time": plan_budget_s},
             simulator_params={"real_time_factor": rtf, "telemetry_rate_hz": 5.0},
-            choreographer_params={"timeout_plan_deadline": 30.0}) as system:
+            choreographer_params={"timeout_plan_deadline": deadline, "timeout_plan_response": 30.0}) as system:
         client = PlanClient(system.runtime)
         system.wait_ready()
         t0 = time.monotonic()
@@ -176,8 +203,14 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: 
         say(f"start: {samples['start']}")
         ends = quarters(plans)
         for i, (start, goal) in enumerate(cases[1:], start=1):
-            code, message, lat = client.plan(start, goal, plan_timeout_s)
+            n = plan_knots[i - 1]
+            if system.planner.get_parameter("num_knots").value != n:
+                system.planner.set_parameters(to_parameters({"num_knots": n}))
+            code, message, lat, values = client.plan(start, goal, plan_timeout_s)
             plan_lat.append(lat)
+            plan_records.append({"num_knots": n, "response": code, "latency_s": round(lat, 4),
+                                 **{k: values[k] for k in ("solve_time_s", "scp_iterations", "qp_iterations",
+                                                           "initial_guess") if k in values}})
             plan_codes[str(code)] = plan_codes.get(str(code), 0) + 1
             if code != 1 and len(plan_fail_examples) < 5:
                 plan_fail_examples.append(f"{code}: {message[:160]}")
@@ -188,6 +221,8 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: 
         mends = quarters(motions)
         for j in range(1, motions + 1):
             target = MOTION_B if j % 2 else MOTION_A
+            if not isinstance(num_knots, int):
+                system.choreographer.set_parameters(to_parameters({"plan_num_knots": motion_knots[j - 1]}))
             t1 = time.monotonic()
             try:
                 code, message, values = system.move([target], timeout_s=motion_timeout_s)
@@ -216,8 +251,15 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int = 20, rtf: 
         return out
 
     q2 = samples.get("plans_q2", samples["start"])
+    by_knots = {}
+    for n in sorted({r["num_knots"] for r in plan_records}):
+        rows = [r for r in plan_records if r["num_knots"] == n]
+        by_knots[str(n)] = {"plans": len(rows), "success": sum(r["response"] == 1 for r in rows),
+                            "latency_s": percentiles([r["latency_s"] for r in rows])}
     return {
-        "plans": plans, "motions": motions, "num_knots": num_knots, "real_time_factor": rtf, "seed": seed,
+        "plans": plans, "motions": motions, "num_knots": num_knots if isinstance(num_knots, int) else list(num_knots),
+        "real_time_factor": rtf, "seed": seed, "plan_budget_s": plan_budget_s,
+        "plan_by_num_knots": by_knots, "plan_records": plan_records,
         "plan_responses": plan_codes, "plan_failure_examples": plan_fail_examples,
         "plans_answered": sum(v for k, v in plan_codes.items() if k != "-999"),
         "motion_results": motion_codes, "motion_failure_examples": motion_fail_examples,
@@ -322,11 +364,49 @@ measured figures); each fault is injected and survived in every run of the suite
 """
 
 
+FLIGHT_SECTION = "## Soak on the flight grid (issue 23)"
+
+
+def flight_markdown(r: dict[str, Any], command: str) -> str:
+    """The short README section of a flight-grid soak (N a range)."""
+    s = r["samples"]
+    lo, hi = r["num_knots"]
+    lines = [FLIGHT_SECTION, "",
+             (f"`soak.py` on the flight's grid: {r['plans']} plans straight to the planner node with N cycling "
+              f"through {', '.join(r['plan_by_num_knots'])} (cold-start budget `max_time` "
+              f"{r['plan_budget_s'] or 'none'}), then {r['motions']} closed-loop MOVEs whose plans cycle through "
+              f"the same N, all in one process (`SimSystem` + a plan client), niced, 2 shared CPUs "
+              f"(load {r['machine']['load_average_end']} at the end), {r['wall_s']} s. "
+              f"Figures: `{r.get('output', 'bench/results/soak_flight_grid.json')}`."), "",
+             "```", command, "```", "",
+             "| N | plans | SUCCESS | latency p50 s | p90 s | max s |", "|---|---|---|---|---|---|"]
+    for n, v in r["plan_by_num_knots"].items():
+        lat = v["latency_s"]
+        lines.append(f"| {n} | {v['plans']} | {v['success']} | {lat['p50']:.2f} | {lat['p90']:.2f} | {lat['max']:.2f} |")
+    lines += ["", "| sample | RSS MB | threads | open fds |", "|---|---|---|---|"]
+    for name in ("start", "plans_q2", "plans_q4", "motions_q4", "end", "after_close"):
+        if name in s:
+            v = s[name]
+            lines.append(f"| {name} | {v['rss_mb']:.1f} | {v['threads']} | {v['fds']} |")
+    lines += ["", (f"Plans answered {r['plans_answered']}/{r['plans']} ({r['plan_responses']}); motions "
+                   f"{r['motion_results']}; RSS {r['rss_growth_mb_start_to_end']:+.1f} MB start to end "
+                   f"({r['rss_growth_mb_q2_to_end']:+.1f} MB from the second quarter of the plans); threads "
+                   f"{r['threads_start_end'][0]} -> {r['threads_start_end'][1]}, fds {r['fds_start_end'][0]} -> "
+                   f"{r['fds_start_end'][1]}. N = {lo}-{hi} here, N = 20 in the issue-7 soak above."), ""]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--plans", type=int, default=500)
     ap.add_argument("--motions", type=int, default=100)
     ap.add_argument("--num-knots", type=int, default=20)
+    ap.add_argument("--num-knots-range", type=int, nargs=2, metavar=("LO", "HI"),
+                    help="cycle N through five values from LO to HI (plans and motions): the flight grid is 400 800")
+    ap.add_argument("--plan-budget", type=float, default=10.0,
+                    help="planner max_time for the plans and choreographer deadline for the motions, s (0: none)")
+    ap.add_argument("--plan-timeout", type=float, default=30.0, help="wait for a plan's status, s")
+    ap.add_argument("--motion-timeout", type=float, default=60.0, help="wait for a motion's result, s")
     ap.add_argument("--rtf", type=float, default=50.0, help="simulator real-time factor")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("-o", "--output", default="bench/results/soak.json")
@@ -335,19 +415,27 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.render:
         r = json.loads(Path(args.render).read_text())
-        replace_section(Path(args.readme), SECTION, markdown(r, r["command"]))
+        if isinstance(r["num_knots"], list):
+            replace_section(Path(args.readme), FLIGHT_SECTION, flight_markdown(r, r["command"]))
+        else:
+            replace_section(Path(args.readme), SECTION, markdown(r, r["command"]))
         return 0
-    r = run_soak(args.plans, args.motions, num_knots=args.num_knots, rtf=args.rtf, seed=args.seed,
+    knots = tuple(args.num_knots_range) if args.num_knots_range else args.num_knots
+    r = run_soak(args.plans, args.motions, num_knots=knots, rtf=args.rtf, seed=args.seed,
+                 plan_timeout_s=args.plan_timeout, motion_timeout_s=args.motion_timeout, plan_budget_s=args.plan_budget,
                  log=lambda s: print(s, flush=True))
     command = "nice -n 10 .venv/bin/python bench/soak.py " + " ".join(argv if argv is not None else sys.argv[1:])
     r["command"] = command
+    r["output"] = args.output
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(r, indent=2) + "\n")
     print(json.dumps({k: r[k] for k in ("plans_answered", "plan_responses", "motion_results", "plan_latency_s",
                                         "motion_latency_s", "rss_growth_mb_start_to_end", "threads_start_end",
                                         "fds_start_end", "wall_s")}))
-    if args.readme:
+    if args.readme and args.num_knots_range:
+        replace_section(Path(args.readme), FLIGHT_SECTION, flight_markdown(r, command))
+    elif args.readme:
         replace_section(Path(args.readme), SECTION, markdown(r, command))
     return 0
 
