@@ -12,7 +12,10 @@ Re-runs the generators the fuzz tests use, a fixed number of times, and counts o
 * ``solver_overrides``: arbitrary ``solver:`` mappings into ``GustoConfig.with_overrides``;
 * ``planner_parameter_updates`` / ``choreographer_parameter_updates``: arbitrary ROS-typed values for the
   nodes' parameters into their validators (an accepted planner set must also build its settings and solver config);
-* ``plan_calls``: ``plan()`` on sampled problems with random small iteration limits (status by value).
+* ``plan_calls``: ``plan()`` on sampled problems with random small iteration limits (status by value);
+* ``parameter_service``: fuzzed requests to the node's SetParameters services (``test/ros/test_fuzz_services.py``:
+  every ROS type, out-of-range values, unknown names; each checked against the documented rule);
+* ``goal_bursts``: 200 and 1,000 goals back to back; goals the node saw, statuses, DDS drops.
 
     nice -n 10 .venv/bin/python bench/fuzz_summary.py --node-goals 200 --examples 400 -o bench/results/fuzz.json
 """
@@ -31,7 +34,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-for _tests in ("test", "test/ros", "test/files"):  # ros_helpers, test_fuzz_node, test_fuzz_problem_files
+for _tests in ("test", "test/ros", "test/files"):  # ros_helpers, test_fuzz_node/_services, test_fuzz_problem_files
     sys.path.insert(0, str(ROOT / _tests))
 
 import ros_helpers  # noqa: F401  (loopback DDS for this process before rclpy loads)
@@ -64,6 +67,37 @@ def node_goals(n: int, seed: int) -> dict[str, Any]:
         final = h.status(h.send([START, GOAL]), timeout_s=30)
     return {"cases": n, "statuses": dict(sorted(codes.items())), "hangs": hangs, "undocumented_codes": undocumented,
             "plans_correctly_afterwards": final["response"] == "1"}
+
+
+def parameter_service(n: int, seed: int) -> dict[str, Any]:
+    """``n`` fuzzed SetParameters requests (and n/10 atomic ones) to a real planner node, each checked
+    against the documented rule by ``test/ros/test_fuzz_services.py::fuzz_parameters``; then a plan."""
+    from ros_helpers import GOAL, START
+    from test_fuzz_services import SANE, fuzz_parameters
+    from test_planner_node import Harness
+
+    from planner_scp.ros.env import reserve_domain_id
+    from planner_scp.ros.runtime import RosRuntime
+
+    with reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, **SANE)
+        outcomes = fuzz_parameters(h, cases=n, seed=seed)
+        st, seg = h.answer(h.send([START, GOAL]), timeout_s=30)
+    return {"cases": n + max(1, n // 10), **dict(outcomes),
+            "plans_correctly_afterwards": st["response"] == "1" and seg is not None}
+
+
+def goal_bursts(sizes: list[int]) -> dict[str, Any]:
+    """Bursts of goals published back to back to a counting node (``test_fuzz_services.goal_burst``)."""
+    from test_fuzz_services import goal_burst
+
+    from planner_scp.ros.env import reserve_domain_id
+
+    out: dict[str, Any] = {"cases": sum(sizes)}
+    for n in sizes:
+        with reserve_domain_id() as lease:
+            out[f"burst_{n}"] = goal_burst(n, lease.domain_id)
+    return out
 
 
 def hypothesis_counts(examples: int) -> dict[str, Any]:
@@ -202,13 +236,16 @@ def plan_calls(n: int, seed0: int) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--node-goals", type=int, default=200)
+    ap.add_argument("--parameter-requests", type=int, default=300, help="fuzzed SetParameters requests")
     ap.add_argument("--examples", type=int, default=400, help="hypothesis examples per strategy")
     ap.add_argument("--plans", type=int, default=20, help="plan() calls on sampled problems")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("-o", "--output", default="bench/results/fuzz.json")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
-    r: dict[str, Any] = {"node_goals": node_goals(args.node_goals, args.seed)}
+    r: dict[str, Any] = {"node_goals": node_goals(args.node_goals, args.seed),
+                         "parameter_service": parameter_service(args.parameter_requests, args.seed),
+                         "goal_bursts": goal_bursts([200, 1000])}
     r.update(hypothesis_counts(args.examples))
     r["plan_calls"] = plan_calls(args.plans, args.seed)
     groups = {k: v for k, v in r.items() if isinstance(v, dict)}
