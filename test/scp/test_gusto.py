@@ -179,20 +179,17 @@ def test_time_limit_stops_between_iterations(iss_rotation):
 def test_stored_solution_regression():
     """A fixed problem (a box across the straight line, a quarter turn) against an independent optimum:
     the CasADi + IPOPT peer's solution of the same discretisation stored in test/data/ipopt_reference.json
-    (written by test/data/ipopt_reference.py, not by GuSTO). GuSTO's plan must pass the independent
+    (written by bench/ipopt_reference.py, not by GuSTO). GuSTO's plan must pass the independent
     check, go round the box the same way and cost within 1 % of that optimum (a converged plan of this
     solver, whatever its iteration counts; 0.07 % when the file was written). Below the optimum by more
     than the tolerances allow would mean constraints were not met."""
     import json
-    import sys
     from pathlib import Path
 
-    data_dir = Path(__file__).resolve().parents[1] / "data"
-    sys.path.insert(0, str(data_dir))
-    from ipopt_reference import build
+    from planner_scp.files.problem_file import problem_from_dict
 
-    ref = json.loads((data_dir / "ipopt_reference.json").read_text())
-    pb = build(ref["problem"])
+    ref = json.loads((Path(__file__).resolve().parents[1] / "data" / "ipopt_reference.json").read_text())
+    pb = problem_from_dict(ref["problem"])
     res = plan(pb)
     assert res.solved, res.message
     assert_feasible(pb, res.trajectory)
