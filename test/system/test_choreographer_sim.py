@@ -35,9 +35,10 @@ GOAL = ((11.2, -6.8, 5.0), (0.0, 0.0, 0.258819, 0.9659258))
 FAST_SIM = {"real_time_factor": 10.0, "telemetry_rate_hz": 10.0}
 
 
-#: the bag test's telemetry: 5 Hz of sim time at 5x real time = 25 messages/s per topic, so the
-#: publishers' 200-deep histories hold 8 s of wall time for a recorder that falls behind (load, GIL)
-BAG_SIM = {"real_time_factor": 5.0, "telemetry_rate_hz": 5.0}
+#: the bag test's telemetry: 2 Hz of sim time at 5x real time = 10 messages/s per topic, so the
+#: publishers' 200-deep histories hold 20 s of wall time for a recorder that falls behind (load, GIL)
+TELEMETRY_HZ = 2.0
+BAG_SIM = {"real_time_factor": 5.0, "telemetry_rate_hz": TELEMETRY_HZ}
 
 
 def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path):
@@ -80,7 +81,7 @@ def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path)
         assert counts["/mob/choreographer/segment"] == 1 and counts["/gnc/ctl/segment"] == 1
         assert counts["/mob/mapper/zones"] == 1
         for topic in ("/loc/pose", "/loc/truth/pose", "/loc/twist", "/gnc/ekf", "/gnc/ctl/command"):
-            assert counts[topic] >= 5 * duration, (topic, counts[topic])  # 5 Hz of sim time, the whole flight
+            assert counts[topic] >= TELEMETRY_HZ * duration, (topic, counts[topic])  # sim time, the whole flight
         assert counts["/rosout"] >= 3 and counts["/parameter_events"] >= 5 and counts["/clock"] > 0
         results, pushed, states, pose_stamps = [], set(), [], []
         for conn, _t, raw in reader.messages():
@@ -99,7 +100,7 @@ def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path)
         # replace it in the depth-1 history first; the states of the run itself are all there
         assert [x for x in states if x != "IDLE"][:3] == ["PLANNING", "CONTROLLING", "STOPPED"]
         gaps = np.diff(np.sort(pose_stamps))  # sim time: the stamps do not depend on the machine's speed
-        assert np.all(gaps < 0.25), float(np.max(gaps))  # no telemetry sample lost (0.2 s + one 16 ms step)
+        assert np.all(gaps < 1 / TELEMETRY_HZ + 0.02), float(np.max(gaps))  # no sample lost (one 16 ms step slack)
 
 
 def test_plan_deadline_fires_as_plan_failed_not_a_hang(monkeypatch):

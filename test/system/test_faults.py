@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fakes import BLOCKING_PLANNER
-from ros_helpers import hard_timeout, wait_for
+from ros_helpers import hard_timeout, make_collector, wait_for
 
 from choreographer_sim.codes import MotionResponse
 from choreographer_sim.ros.system import SimSystem, to_parameters
@@ -97,26 +97,41 @@ def test_planner_killed_mid_plan_fails_the_plan_within_the_watchdog_and_the_syst
 def test_a_stopped_planner_unregisters_and_a_restarted_one_is_planned_with_again():
     """SIGTERM: the node unregisters (empty value on mob/planner/register) and the choreographer refuses
     to plan with it; restarted, it registers again and plans; SIGKILLed (no unregistration) and
-    restarted, it is planned with again too."""
-    with hard_timeout(150), reserve_domain_id() as lease:
+    restarted, it is planned with again too. Each restart is awaited by its registration message (a
+    process start can take long on a loaded machine); the plan follows at once, while DDS may still
+    hold the killed process's endpoints (the choreographer resends its parameter request)."""
+    from diagnostic_msgs.msg import KeyValue
+
+    from planner_scp.ros.interface import REGISTER_TOPIC
+    from planner_scp.ros.qos import LATCHED_SUB
+
+    with hard_timeout(400), reserve_domain_id() as lease:
         planner = _planner_process(lease.domain_id)
         try:
-            chor = {"timeout_plan_deadline": 60.0, "timeout_plan_response": 30.0}
+            chor = {"timeout_plan_deadline": 60.0, "timeout_plan_response": 30.0, "timeout_plan_connected": 30.0}
             with SimSystem(domain_id=lease.domain_id, with_planner=False, record=False,
                            choreographer_params=chor, simulator_params=FAST_SIM) as system:
                 c = system.choreographer
-                system.wait_ready(timeout_s=40.0, planners=["scp", "trapezoidal"])
+                reg = system.runtime.add(make_collector(system.runtime.context,
+                                                        {REGISTER_TOPIC: (KeyValue, LATCHED_SUB)}, "reg_collector"))
+
+                def registrations() -> int:
+                    return sum(1 for m in reg.get(REGISTER_TOPIC) if m.key == "scp" and m.value)
+
+                system.wait_ready(timeout_s=120.0, planners=["scp", "trapezoidal"])
                 assert system.move([GOAL], timeout_s=60)[0] == MotionResponse.SUCCESS
                 planner.send_signal(signal.SIGTERM)
-                assert planner.wait(20) == 0
+                assert planner.wait(30) == 0
                 wait_for(lambda: "scp" not in c.registered_planners(), 10.0, "the planner to unregister")
                 code, message, _ = system.move([((START), (0.0, 0.0, 0.0, 1.0))], timeout_s=20)
                 assert code == MotionResponse.PLAN_FAILED and "planner 'scp' is not registered" in message, message
                 for how in ("after SIGTERM", "after SIGKILL"):
+                    before = registrations()
                     planner = _planner_process(lease.domain_id)
-                    wait_for(lambda: c.planner_ready("scp"), 40.0, f"the restarted planner ({how})")
+                    wait_for(lambda n=before: registrations() > n, 120.0, f"the restarted planner ({how}) to register")
+                    assert "scp" in c.registered_planners()
                     target = (START, (0.0, 0.0, 0.0, 1.0)) if _moved(system) > 0.01 else GOAL
-                    code, message, values = system.move([target], timeout_s=60)
+                    code, message, values = system.move([target], timeout_s=90)
                     assert code == MotionResponse.SUCCESS and values["planner"] == "scp", (how, message, values)
                     if how == "after SIGTERM":
                         planner.send_signal(signal.SIGKILL)
