@@ -51,6 +51,7 @@ DOCUMENTED: dict[str, tuple] = {
     "osqp_eps_rel": ("double", 0.0, 1.0, False, ()),
     "convergence_tolerance": ("double", 0.0, 10.0, True, ()),
     "dual_warm_start": ("bool",), "dual_restart": ("bool",), "equality_start": ("bool",),
+    "newton_restart": ("bool",), "lazy_trust_region": ("bool",),
     "equality_start_max_knots": ("int", 0, 1_000_000, False, ()),
     "num_knots": ("int", 4, 2000, False, (0,)),
     "time_step_s": ("double", 0.0, 10.0, True, ()),
