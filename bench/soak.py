@@ -198,7 +198,10 @@ def run_soak(plans: int = 500, motions: int = 100, *, num_knots: int | tuple[int
                 raise TimeoutError("soak plan client did not connect to the planner")
             time.sleep(0.05)
         cases = plan_cases(plans + 1, seed)
-        client.plan(*cases[0], timeout_s=plan_timeout_s)  # warm-up: first imports, OSQP, caches
+        # warm-up: first imports, OSQP, and the per-N caches (one QP layout per N) of every N to come
+        for n in sorted(set(plan_knots) | set(motion_knots)):
+            system.planner.set_parameters(to_parameters({"num_knots": n}))
+            client.plan(*cases[0], timeout_s=plan_timeout_s)
         samples["start"] = process_sample()
         say(f"start: {samples['start']}")
         ends = quarters(plans)
