@@ -351,19 +351,24 @@ leaked threads or descriptors.
 #: What test/test_faults.py (and the other fault tests) inject; the figures were measured on 2026-12-13 (edit them
 #: from the `-s` output of a new run).
 FAULTS_TEXT = """
-### Faults injected (issue 7)
+### Faults injected (issues 7 and 23)
 
-`.venv/bin/python -m pytest -q -s test/test_faults.py test/test_mission.py test/test_bag.py` (the `-s` prints the
-measured figures); each fault is injected and survived in every run of the suite:
+`.venv/bin/python -m pytest -q -s test/system/test_faults.py test/system/test_failure_paths.py test/system/test_plan_join.py
+test/system/test_mission.py test/choreographer/test_bag.py test/ros/test_fuzz_services.py` (the `-s` prints the measured
+figures). None of them depends on the machine's speed: plans that must still be running cannot finish (they wait
+until stopped), segments are held in sim time, and each wall-clock bound has an order of magnitude of margin.
 
-| fault | test | what is asserted | measured (2 shared CPUs, load ~5) |
-|---|---|---|---|
-| planner process SIGKILLed mid-plan (N = 600, own process) | `test_faults.py` | choreographer PLAN_FAILED by the feedback watchdog (3 s) within 5 s of the kill, robot did not move; next MOVE (trapezoidal) SUCCESS | PLAN_FAILED 2.8-3.0 s after the kill (2 runs) |
-| solver at its iteration limit (`plan_max_iterations` = 1 pushed by the choreographer) | `test_faults.py` | planner NO_PATH_EXISTS (-6) "max_iterations: no convergence within 1 SCP iterations", PLAN_FAILED, nothing flown | as asserted |
-| infeasible (fixed 1 s horizon for a 1 m move) | `test_faults.py` | NO_PATH_EXISTS (-6) "infeasible: convex subproblem 1 is infeasible ...", PLAN_FAILED, nothing flown | as asserted |
-| CPU contention: a busy loop on each of the 2 cores, plan deadline 6 s | `test_faults.py` | with the remedy pushed through the choreographer (`plan_time_step_s` 0.5 -> N = 49, `plan_max_iterations` 8) the plan finishes inside the deadline and flies | heavy defaults (N = 300, 20 SCP iterations): PLAN_FAILED, deadline exceeded (6.1-6.3 s, 2 of 2 runs); remedy: plan in 0.66-0.71 s |
-| localization loss mid-segment | `test_mission.py` | the leg aborts, recovery to HOME with the trapezoidal planner, the mission continues | (existing test) |
-| recorder SIGKILLed | `test_bag.py` | the bag opens as it is, at most the last second lost | (existing test) |
+| fault | test | what is asserted |
+|---|---|---|
+| planner process SIGKILLed mid-plan (its plans cannot finish) | `test_faults.py` | PLAN_FAILED by the feedback watchdog (3 s), nothing flown; the next MOVE (trapezoidal) SUCCESS |
+| planner stopped (SIGTERM), restarted; SIGKILLed, restarted | `test_faults.py` | unregistered, PLAN_FAILED "not registered"; registered again and planned with (the choreographer resends its parameter request while the dead endpoints linger) |
+| solver at its iteration limit; an infeasible horizon | `test_faults.py` | NO_PATH_EXISTS (-6) with the reason, PLAN_FAILED, nothing flown |
+| CPU contention, plan deadline 6 s | `test_faults.py` | the remedy pushed through the choreographer (dt 0.5 s, 8 SCP iterations) plans inside the deadline |
+| replans refused, the segment's end out of reach, attitude / velocity / rate steps, no controller, no flight-mode entry | `test_failure_paths.py` | REPLAN_FAILED, TOLERANCE_VIOLATION_POSITION_ENDPOINT / _ATTITUDE / _VELOCITY / _OMEGA, CONTROL_FAILED, INVALID_FLIGHT_MODE |
+| status before its segment, a disagreeing or missing segment | `test_plan_join.py` | the choreographer waits and flies; PLAN_FAILED naming the counts; the watchdog |
+| localization loss mid-segment | `test_mission.py` | the leg aborts, recovery to HOME with the trapezoidal planner, the mission continues |
+| recorder SIGKILLed | `test_bag.py` | the bag opens as it is; everything its periodic flush wrote is in it |
+| fuzzed parameter services, goal bursts of 200 and 1,000 | `test_fuzz_services.py` | each request accepted exactly as documented, else refused with its reason; one status per goal the node sees |
 """
 
 
