@@ -1,6 +1,7 @@
 """The scripted session end to end through real rclpy nodes (loopback DDS), its bag, and the analysis."""
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -51,13 +52,16 @@ def flown(tmp_path_factory):
 def test_short_session_flies_aborts_and_continues(flown):
     summary, lines, _ = flown
     assert Path(summary.bag, "metadata.yaml").is_file()
-    assert summary.aborted_trajectories == ["S1"]  # the injected localization loss on S1 warm
+    assert summary.aborted_trajectories == ["S1", "S2"]  # the injected localization loss, the injected hazard
     s2 = [leg for leg in summary.legs if leg.trajectory == "S2"]
-    assert len(s2) == 4 and all(leg.response == 1 and not leg.aborted for leg in s2)  # the session went on
+    assert len(s2) == 4 and all(leg.response == 1 and not leg.aborted for leg in s2[:3])  # the session went on
+    assert s2[3].response == -5 and s2[3].aborted and (s2[3].mode, s2[3].leg) == ("warm", 1)  # OBSTACLE_DETECTED
     aborted = [leg for leg in summary.legs if leg.aborted]
-    assert len(aborted) == 1 and "localization" in aborted[0].reason and aborted[0].mode == "warm"
+    assert len(aborted) == 2 and "localization" in aborted[0].reason and aborted[0].mode == "warm"
     assert any("ABORTED" in line and "recovery to HOME" in line for line in lines)
     assert lines[-1].startswith("mission short_fault:")
+    # the dock lies 0.22 m from JEM keep-out 3: the undock flies as Astrobee's dock action does, unvalidated
+    assert any(line.strip().startswith("undock: 1 ") for line in lines), lines[:3]
     assert any("cold leg 1/2" in line and "QP it" in line for line in lines)  # progress with plan figures
 
 
@@ -76,7 +80,32 @@ def test_analysis_of_the_session_bag(flown, tmp_path):
     assert int(rows[("Obs_Seen", "cold")]["n"]) == 2 and int(rows[("Obs_Seen", "warm")]["n"]) == 2
     # S1 warm leg 0 is aborted by the injected loss: its plan may or may not have finished first
     assert int(rows[("Trans+RotOnly", "cold")]["n"]) == 2 and int(rows[("Trans+RotOnly", "warm")]["n"]) <= 1
-    assert report["aborted_legs"] == 1
+    assert report["aborted_legs"] == 2
+    # tracking from each leg's own control window (sim time): every leg the choreographer reports SUCCESS
+    # tracked within the nominal flight mode's tolerance_pos, and the error agrees with the one the
+    # choreographer measured on the control feedback (estimate vs reference; no localization noise here)
+    from choreographer_sim.analysis.flightlog import read_bags
+    from choreographer_sim.analysis.report import leg_motion
+    from choreographer_sim.codes import flight_modes
+
+    tol = flight_modes("iss")["nominal"].tolerance_pos
+    log = read_bags([summary.bag])
+    track = json.loads((tmp_path / "report" / "tracking.json").read_text())
+    good = [(row, leg) for row, leg in zip(track, log.legs) if row["motion_response"] == 1 and not row["aborted"]]
+    assert len(good) >= 5 and all(row["flown_source"] == "/loc/truth/pose" for row, _ in good)
+    for row, leg in good:
+        assert row["samples"] > 10 and 0 <= row["position_error_max_m"] <= tol, row
+        reported = float(leg_motion(log, leg).values["max_error_position"])
+        assert abs(row["position_error_max_m"] - reported) < 0.005, (row, reported)
+    # /clock at the rate the simulator publishes it (clock_rate_hz, 10 Hz of sim time): no tick missing
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with AnyReader([Path(summary.bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        conns = [c for c in reader.connections if c.topic == "/clock"]
+        clock = np.array([(m := reader.deserialize(raw, c.msgtype)).clock.sec + 1e-9 * m.clock.nanosec
+                          for c, _, raw in reader.messages(connections=conns)])
+    assert clock.size > 100 and np.all(np.diff(clock) > 0) and np.max(np.diff(clock)) < 0.15, np.max(np.diff(clock))
     counts = report["topic_counts"]
     for topic in ("/loc/truth/pose", "/gnc/ekf", "/mob/motion/result", "/mission/event", "/rosout"):
         assert counts.get(topic, 0) > 0, topic

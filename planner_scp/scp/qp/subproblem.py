@@ -34,7 +34,7 @@ class ConvexSubproblem:
                  osqp_settings: dict, scale_variables: bool = True, trust_rows: bool = True):
         self.problem = problem
         self.scaling = Scaling.for_problem(problem, scale_variables)
-        self.layout = layout_for(problem.num_knots, len(problem.obstacles), problem.environment.planar, trust_rows)
+        self.layout = layout_for(problem.num_knots, len(problem.keep_outs), problem.environment.planar, trust_rows)
         self.values = constant_values(problem, self.layout, self.scaling)
         write_linearization(self.values, problem, self.layout, self.scaling, lin, trust_region, penalty)
         v = self.values
