@@ -60,6 +60,8 @@ DOCUMENTED: dict[str, tuple] = {
     "horizon_margin": ("double", 1.0, 10.0, False, ()),
     "initial_guess": ("string", ("auto", "cold", "nn", "nn_set")),
     "model_path": ("string", ("",)),  # or an existing model prefix; the fuzz draws none
+    "zones_file": ("string", ("",)),  # or an existing zone file; the fuzz draws none
+    "zone_inflation": ("double", 0.0, 1.0, False, ()),
     "goal_tolerance_pos": ("double", 0.0, 1.0, True, ()),
     "goal_tolerance_att": ("double", 0.0, 3.1416, True, ()),
     "robot_radius": ("double", 0.0, 1.0, False, ()),
@@ -183,7 +185,8 @@ def fuzz_parameters(h: Harness, cases: int, seed: int) -> Counter:
     outcomes: Counter = Counter()
     # found by this fuzz: a name too long for a file made the environment check raise OSError inside the
     # parameter callback, and the service never answered
-    fixed = [[("environment", "string", "x" * 300)], [("model_path", "string", "y" * 5000)]]
+    fixed = [[("environment", "string", "x" * 300)], [("model_path", "string", "y" * 5000)],
+             [("zones_file", "string", "z" * 300)]]
     for k in range(cases):
         items = fixed[k] if k < len(fixed) else [draw(rng) for _ in range(int(rng.integers(1, 4)))]
         before = {n: _value(h.node, n) for n, _, _ in items}
