@@ -83,8 +83,6 @@ def test_fuzzed_goals_all_answered_then_node_still_plans():
         wait_for(lambda: h.statuses(newer) and h.statuses(older), 60, "statuses of reordered goals")
         # and the node still plans correctly
         final = h.send([START, GOAL])
-        st = h.status(final, timeout_s=30)
+        st, seg = h.answer(final, timeout_s=30)  # status and segment joined (docs/ros_interface.md)
         assert st["response"] == "1"
-        wait_for(lambda: h.results(final), 10, "result of the final goal")  # another topic: may trail the status
-        seg = h.results(final)[0]
         assert len(seg.points) > 2 and rc.goal_id_of(seg.header.stamp) is not None

@@ -173,11 +173,11 @@ def test_the_node_plans_again_with_every_zone_keep_out_when_the_first_plan_break
     a, b = ACROSS["x_low"]
     with hard_timeout(60), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
         h = Harness(rt, num_knots=30, initial_guess="cold")
-        st = h.status(h.send([(a, Q), (b, Q)]), timeout_s=30)
+        st, msg = h.answer(h.send([(a, Q), (b, Q)]), timeout_s=30)  # the segment may trail its status
         assert st["response"] == "1", st
         assert "keep-in zones" in st["zone_replan"] and int(st["zone_keep_outs"]) >= 1
         from planner_scp.ros import convert as rc
-        seg = rc.msg_to_segment(h.col.get("mob/planner_scp/plan/result")[-1])
+        seg = rc.msg_to_segment(msg)
         assert check_segment(seg, default_zones("iss"), 0.30, NOMINAL).ok
 
 
