@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -84,7 +85,14 @@ def test_separate_processes_fly_a_move_into_a_bag(tmp_path):
                          60, "both planners to register")
                 wait_for(lambda: seen.get("/loc/pose"), 30, "the simulator's loc/pose")
                 wait_for(lambda: client._pub.get_subscription_count() >= 2, 30, "choreographer and recorder")
-                code, message, values = client.wait_result(client.send_move([GOAL]), 60)
+                # the collector above seeing both registrations does not mean the choreographer (another
+                # process) has: until it has, a MOVE is refused "not registered"; ask again then
+                deadline = time.monotonic() + 60
+                while True:
+                    code, message, values = client.wait_result(client.send_move([GOAL]), 60)
+                    if "is not registered" not in message or time.monotonic() > deadline:
+                        break
+                    time.sleep(0.5)
             assert code == 1, (message, values)
             assert values["planner"] == "scp" and values["plan_num_knots"] == "20"
             # stop the nodes, the recorder last, so that it records everything they published
