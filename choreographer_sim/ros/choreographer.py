@@ -29,6 +29,8 @@ A MOVE (Astrobee's FSM, transitions [4] [5] [6] [8] [11] [12]; replanning [9] [1
    then publishes the request. Deadline ``timeout_plan_deadline`` and watchdog
    ``timeout_plan_response`` (no feedback/status/result for that long) both cancel the planner goal
    and end in PLAN_FAILED. Any planner response <= 0 is PLAN_FAILED with the planner's message.
+   A success is joined with its segment by goal id and ``segment_points`` (docs/ros_interface.md,
+   "Joining a goal's status and its segment"): the segment may arrive before or after its status.
 3. Validation (``enable_validation``): :func:`choreographer_sim.validation.check_segment` ->
    VIOLATES_* codes; the robot does not move.
 4. CONTROLLING: the segment is flown by the simulator's controller from now; position/attitude
@@ -80,6 +82,10 @@ LATEST_POSE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durabi
                          history=HistoryPolicy.KEEP_LAST)
 
 TICK_PERIOD_S = 0.05
+#: A parameter-service request unanswered this long is sent again (same values: idempotent). A planner
+#: restarted after a crash is "ready" at once through the dead process's endpoints, which DDS keeps for
+#: its lease (20 s); a request sent before the new process's service matched is lost, not failed.
+SERVICE_RETRY_S = 1.0
 FEEDBACK_PERIOD_S = 1.0
 _KINDS = {"bool": ParameterType.PARAMETER_BOOL, "int": ParameterType.PARAMETER_INTEGER,
           "double": ParameterType.PARAMETER_DOUBLE, "string": ParameterType.PARAMETER_STRING,
@@ -156,6 +162,7 @@ class _Motion:
     pose_deadline: float | None = None  # set while the goal waits for a fresh loc/pose (monotonic s)
     plan_phase: str = ""  # connecting | configuring | waiting
     plan_connect_deadline: float = 0.0
+    plan_request_sent: float = 0.0  # when the last parameter-service request went out (monotonic s)
     plan_deadline: float = 0.0
     plan_last_heard: float = 0.0
     plan_started: float = 0.0
@@ -253,7 +260,7 @@ class ChoreographerNode(Node):
         if any(p.name in ("zones_file", "keepout_boxes", "environment") for p in params):
             try:
                 self._build_zones(candidate)
-            except (ProblemError, FileNotFoundError) as exc:
+            except (ProblemError, OSError, ValueError) as exc:
                 return SetParametersResult(successful=False, reason=f"zones: {exc}")
         return SetParametersResult(successful=True)
 
@@ -449,6 +456,13 @@ class ChoreographerNode(Node):
         if not client.ready():
             return
         m.plan_phase = "configuring"
+        self._configure(client)
+
+    def _configure(self, client: PlannerClient) -> None:
+        """Send (again, from the tick, while unanswered) the request of the configuring phase."""
+        m = self._motion
+        assert m is not None
+        m.plan_request_sent = time.monotonic()
         plan_id = m.plan_id
         if client.declared is None:
             fut = client.list_params.call_async(ListParameters.Request())
@@ -479,6 +493,7 @@ class ChoreographerNode(Node):
             m.values["not_pushed"] = ", ".join(skipped)
         req = SetParameters.Request()
         req.parameters = [ParameterMsg(name=k, value=_param_value(v)) for k, v in push.items()]
+        m.plan_request_sent = time.monotonic()
         plan_id = m.plan_id
         names = list(push)
         fut = client.set_params.call_async(req)
@@ -552,7 +567,7 @@ class ChoreographerNode(Node):
             m.plan_last_heard = time.monotonic()
             m.plan_segment = segment
             if m.plan_status is not None:
-                self._plan_done()
+                self._plan_joined()
 
     def _on_plan_status(self, name: str, msg: DiagnosticStatus) -> None:
         values = rc.status_values(msg)
@@ -579,8 +594,27 @@ class ChoreographerNode(Node):
                 self._plan_failed(f"planner '{name}' answered {values.get('response_name', code)} ({code}): "
                                   f"{msg.message}")
                 return
-            if code == PlanResponse.ALREADY_THERE or m.plan_segment is not None:
-                self._plan_done()
+            self._plan_joined()
+
+    def _plan_joined(self) -> None:
+        """A successful status: done once its segment is here too (docs/ros_interface.md, "Joining a
+        goal's status and its segment"). The segment is published before the status, on another topic,
+        so it may arrive after it; a status naming ``segment_points`` (and every SUCCESS) waits for the
+        segment with the plan's stamp, under the watchdog; the counts must agree."""
+        m = self._motion
+        assert m is not None and m.plan_status is not None
+        named = m.plan_status.get("segment_points")
+        if named is None and m.values.get("plan_response") == PlanResponse.ALREADY_THERE:
+            self._plan_done()  # no segment comes with this answer
+            return
+        if m.plan_segment is None:
+            return  # on its way
+        if named is not None and named != str(len(m.plan_segment)):
+            m.plan_phase = "answered"
+            self._plan_failed(f"planner '{m.planner}' published a segment of {len(m.plan_segment)} points for "
+                              f"goal {m.plan_id}, its status names {named}")
+            return
+        self._plan_done()
 
     def _plan_failed(self, message: str) -> None:
         m = self._motion
@@ -699,6 +733,8 @@ class ChoreographerNode(Node):
             elif self.state in (MotionState.PLANNING, MotionState.REPLANNING):
                 if m.plan_phase == "connecting":
                     self._advance_plan()
+                elif m.plan_phase == "configuring" and now - m.plan_request_sent > SERVICE_RETRY_S:
+                    self._configure(self.planners[m.planner])
                 if m.plan_phase in ("connecting", "configuring") and now > m.plan_connect_deadline:
                     self._plan_failed(f"planner '{m.planner}' did not connect / accept its parameters within "
                                       f"{self._values['timeout_plan_connected']:g} s")
@@ -706,7 +742,9 @@ class ChoreographerNode(Node):
                     self._plan_failed(f"plan deadline of {self._values['timeout_plan_deadline']:g} s exceeded "
                                       f"(planner '{m.planner}')")
                 elif m.plan_phase == "waiting" and now - m.plan_last_heard > self._values["timeout_plan_response"]:
-                    self._plan_failed(f"no feedback or result from planner '{m.planner}' for "
+                    what = ("a status but no segment" if m.plan_status is not None
+                            else "no feedback or result")
+                    self._plan_failed(f"{what} from planner '{m.planner}' for "
                                       f"{self._values['timeout_plan_response']:g} s (watchdog)")
             elif self.state in (MotionState.HALTING, MotionState.REPLAN_WAIT) and now >= m.wait_until:
                 pose = self.current_pose()

@@ -13,6 +13,10 @@ Topics (relative to the node's namespace; see README "Topics" for the message la
 ``mob/mapper/zones``                        visualization_msgs/MarkerArray (sub.)    keep-in / keep-out CUBEs
 ==========================================  =======================================  ======================
 
+Status and segment: a segment (SUCCESS, or ALREADY_THERE's one-point hold) is published on
+``plan/result`` before the goal's status, and the status names its point count (``segment_points``);
+a client joins the two by goal id (docs/ros_interface.md, "Joining a goal's status and its segment").
+
 Threading: subscriptions, the feedback timer and parameter callbacks run on whatever executor
 spins the node; solving runs on the node's own worker thread, so cancel requests, new goals and
 parameter changes are served while GuSTO works. A new goal preempts the running one (its status
@@ -23,6 +27,7 @@ snapshotted per goal, so a change takes effect on the next plan.
 
 from __future__ import annotations
 
+import signal
 import sys
 import threading
 import time
@@ -36,9 +41,11 @@ from diagnostic_msgs.msg import KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -74,6 +81,8 @@ from planner_scp.ros.requests import (
 )
 
 FEEDBACK_PERIOD_S = 0.5
+#: how long destroy_node waits for subscribers to acknowledge the unregistration, s
+UNREGISTER_ACK_TIMEOUT_S = 1.0
 _PARAM_TYPES = {"bool": ParameterType.PARAMETER_BOOL, "int": ParameterType.PARAMETER_INTEGER,
                 "double": ParameterType.PARAMETER_DOUBLE, "string": ParameterType.PARAMETER_STRING}
 #: CPython's GIL switch interval in a process that runs the planner (lowered, never raised, when a
@@ -427,6 +436,9 @@ class PlannerNode(Node):
         try:
             with self._pub_lock:
                 self._pub_register.publish(KeyValue(key=PLANNER_NAME, value=""))
+            # delivered before the participant goes: a subscriber that has not acknowledged it yet
+            # would otherwise never see the unregistration
+            self._pub_register.wait_for_all_acked(Duration(seconds=UNREGISTER_ACK_TIMEOUT_S))
         except Exception:  # noqa: BLE001, S110 - the context may already be shut down
             pass
         super().destroy_node()
@@ -455,7 +467,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run planner_scp planner_scp [--ros-args ...]``: run the node until Ctrl-C."""
     argv = list(sys.argv if argv is None else argv)
     ros_env = configure_node_environment()  # the user's ROS_DOMAIN_ID (0 when unset), RMW and discovery
-    rclpy.init(args=default_params_args(argv), domain_id=ros_env.domain_id)
+    # SIGINT / SIGTERM handled here, not by rclpy: rclpy's handler shuts the context down first, and a
+    # node destroyed after that cannot publish its unregistration any more
+    rclpy.init(args=default_params_args(argv), domain_id=ros_env.domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = PlannerNode()
     except ValueError as exc:
@@ -463,15 +478,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 2
     node.get_logger().info(ros_env.describe())
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        node.destroy_node()  # unregisters while the context is up
         executor.shutdown()
-        node.destroy_node()
         rclpy.try_shutdown()
     return 0
 

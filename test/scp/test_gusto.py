@@ -1,7 +1,7 @@
 """GuSTO: Algorithm 1's accept/reject logic and Delta/omega updates, and end-to-end solves."""
 
 import itertools
-import math
+import time
 
 import numpy as np
 import pytest
@@ -9,11 +9,10 @@ from conftest import make_problem
 from independent_check import assert_feasible
 
 from planner_scp.core.errors import ProblemError
-from planner_scp.core.quaternion import from_axis_angle, yaw_quaternion
+from planner_scp.core.quaternion import yaw_quaternion
 from planner_scp.core.result import PlanStatus
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
-from planner_scp.scp.qp.subproblem import ConvexSubproblem
 
 
 def _run(problem, **cfg):
@@ -67,22 +66,40 @@ def test_penalty_resets_to_omega0_once_feasible(iss_obstacle):
         assert nxt.penalty == pytest.approx(expected)
 
 
-def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle):
-    holder = {}
-    original = ConvexSubproblem.update
+def test_subproblem_pattern_is_fixed_and_values_update_in_place(iss_obstacle, monkeypatch):
+    """Watched where it matters, at OSQP: one set-up per plan, then every QP of the plan is solved in
+    that same workspace after in-place updates whose constraint values (``Ax``) have the set-up's
+    sparsity (its nnz) and change as the linearisation moves; never a second set-up."""
+    import osqp
 
-    def spy(self, lin, delta, omega, **kwargs):
-        holder.setdefault("nnz", set()).add(self.values.vals.size)
-        holder.setdefault("arrays", set()).add((id(self.layout), id(self.values.vals)))
-        return original(self, lin, delta, omega, **kwargs)
+    setups, updates, solves = [], [], []
+    real_setup, real_update, real_solve = osqp.OSQP.setup, osqp.OSQP.update, osqp.OSQP.solve
 
-    ConvexSubproblem.update = spy
-    try:
-        res = plan(iss_obstacle)
-    finally:
-        ConvexSubproblem.update = original
-    assert res.solved and len(holder["nnz"]) == 1
-    assert len(holder["arrays"]) == 1  # one layout and one value array, rewritten in place
+    def setup(self, P, q, A, l, u, **settings):
+        setups.append((id(self), A.nnz, np.array(A.data, copy=True)))
+        return real_setup(self, P, q, A, l, u, **settings)
+
+    def update(self, **values):
+        updates.append((id(self), {k: np.array(v, copy=True) for k, v in values.items()}))
+        return real_update(self, **values)
+
+    def solve(self, *args, **kwargs):
+        solves.append(id(self))
+        return real_solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(osqp.OSQP, "setup", setup)
+    monkeypatch.setattr(osqp.OSQP, "update", update)
+    monkeypatch.setattr(osqp.OSQP, "solve", solve)
+    res = plan(iss_obstacle, initial_guess="cold")
+    assert res.solved and res.scp_iterations >= 2, res.message
+    assert len(setups) == 1, f"{len(setups)} OSQP set-ups in one plan"
+    (workspace, nnz, a0), = setups
+    assert len(solves) >= 2 and set(solves) == {workspace}  # every QP in the one workspace
+    assert updates and {w for w, _ in updates} == {workspace}
+    ax = [v["Ax"] for _, v in updates if "Ax" in v]
+    assert ax, "no update of the constraint values: the linearisation never reached OSQP"
+    assert all(a.shape == (nnz,) for a in ax)  # the same pattern
+    assert any(not np.array_equal(a, a0) for a in ax)  # new values in it
 
 
 @pytest.mark.parametrize("name", ["iss_translation", "iss_rotation", "iss_obstacle"])
@@ -143,14 +160,43 @@ def test_cancel_stops_between_iterations(iss_rotation):
     assert res.status is PlanStatus.CANCELLED and res.scp_iterations == 1
 
 
-def test_stored_solution_regression(iss):
-    """Cost and shape of a fixed problem, against values stored when the solver was validated
-    (and cross-checked with IPOPT in bench/), so a silent change of optimum is caught."""
-    pb = make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85], q1=from_axis_angle([0, 0, 1], math.pi / 2),
-                      obstacles=[([10.7, -7.2, 4.6], [11.1, -6.8, 5.1])], num_knots=50)
+def test_time_limit_stops_between_iterations(iss_rotation):
+    """time_limit_s is checked before each SCP iteration: a first iteration made to outlast the limit
+    (its callback sleeps 0.2 s against 0.05 s) is the only one, whatever the machine's speed."""
+    calls = []
+
+    def slow(rec):
+        calls.append(rec)
+        time.sleep(0.2)
+
+    res = plan(iss_rotation, GustoConfig(time_limit_s=0.05), initial_guess="cold", callback=slow)
+    assert res.status is PlanStatus.MAX_ITERATIONS and "time limit 0.05 s reached after 1 SCP iterations" in res.message
+    assert res.scp_iterations == 1 and len(calls) == 1
+    unlimited = plan(iss_rotation, GustoConfig(), initial_guess="cold")
+    assert unlimited.solved and unlimited.scp_iterations > 1  # the limit, not convergence, stopped it
+
+
+def test_stored_solution_regression():
+    """A fixed problem (a box across the straight line, a quarter turn) against an independent optimum:
+    the CasADi + IPOPT peer's solution of the same discretisation stored in test/data/ipopt_reference.json
+    (written by bench/ipopt_reference.py, not by GuSTO). GuSTO's plan must pass the independent
+    check, go round the box the same way and cost within 1 % of that optimum (a converged plan of this
+    solver, whatever its iteration counts; 0.07 % when the file was written). Below the optimum by more
+    than the tolerances allow would mean constraints were not met."""
+    import json
+    from pathlib import Path
+
+    from planner_scp.files.problem_file import problem_from_dict
+
+    ref = json.loads((Path(__file__).resolve().parents[1] / "data" / "ipopt_reference.json").read_text())
+    pb = problem_from_dict(ref["problem"])
     res = plan(pb)
-    assert res.solved
-    stored_cost = 0.1383412
-    assert res.cost == pytest.approx(stored_cost, rel=2e-3)
+    assert res.solved, res.message
+    assert_feasible(pb, res.trajectory)
+    optimum = ref["cost"]
+    assert optimum * (1 - 2e-3) <= res.cost <= optimum * 1.01, (res.cost, optimum)
+    # the same local optimum: the path within a few centimetres of IPOPT's at every knot
+    gap = np.linalg.norm(res.trajectory.x[:, :3] - np.asarray(ref["positions"]), axis=1)
+    assert float(np.max(gap)) < 0.05, float(np.max(gap))
     mid = res.trajectory.x[25, :3]
     assert np.linalg.norm(mid[[0, 2]] - np.array([10.9, 4.85])) > 0.3  # it went around the box
