@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from ros_helpers import hard_timeout, wait_for
+from ros_helpers import hard_timeout
 
 from choreographer_sim.codes import MotionResponse, flight_modes
 from choreographer_sim.validation import check_segment
