@@ -114,8 +114,9 @@ def test_separate_processes_fly_a_move_into_a_bag(tmp_path):
         for name in NODES:  # every node started in the environment the test chose
             assert f"ROS_DOMAIN_ID={lease.domain_id}" in (tmp_path / f"{name}.log").read_text(), name
     bag = _read(tmp_path / "bags" / "separate")
+    # the moves refused 'not registered' before the choreographer saw the planners are in the bag too
     results = [m for m in bag["/mob/motion/result"]]
-    assert [kv.value for kv in results[0].values if kv.key == "response"] == ["1"]
+    assert [kv.value for kv in results[-1].values if kv.key == "response"] == ["1"]
     assert len(bag["/gnc/control/goal"]) == 1 and bag["/gnc/control/result"] and bag["/gnc/control/feedback"]
     assert bag["/mob/planner_scp/plan/result"] and bag["/loc/truth/pose"]
     # /clock: every message the simulator published, CLOCK_HZ per sim second, in order
