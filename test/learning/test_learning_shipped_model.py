@@ -96,21 +96,12 @@ def test_cubic_fit_represents_solutions():
     assert fit["position_rms_m"] < 0.05 and fit["attitude_rms_rad"] < 0.05
 
 
-#: the sampler's Obs_Seen puts half its boxes across the start-goal line since 0f4d2b1; the shipped model was
-#: trained on the earlier draw (datasets/train-n40): on the table its position error is 0.61x cold's there
-RETRAIN = ("the shipped model predates the sampler's Obs_Seen boxes across the straight line (0f4d2b1): on granite "
-           "its position error is 0.61x the cold guess's (0.043 vs 0.070 m), not < 0.5x, until it is retrained")
-
-
 @pytest.mark.parametrize(("env", "category"), [("iss", "Trans+RotOnly"), ("iss", "Obs_Seen"),
-                                               ("granite", "Trans+RotOnly"),
-                                               pytest.param("granite", "Obs_Seen",
-                                                            marks=pytest.mark.xfail(reason=RETRAIN, strict=False))])
+                                               ("granite", "Trans+RotOnly"), ("granite", "Obs_Seen")])
 def test_shipped_model_predicts_held_out_solutions_better_than_cold(env, category):
     """Held-out problems (seed 777) solved cold by GuSTO at the training grid (N = 40): the network's
     guess is far nearer those solutions than the straight line, in position and in attitude (RMS over
-    the knots; measured when written: position 0.05-0.15x, attitude 0.25-0.35x the cold guess's, granite
-    Obs_Seen aside, see RETRAIN)."""
+    the knots)."""
     from planner_scp.core.quaternion import angle_between
     from planner_scp.guesses.cold import cold_guess
     from planner_scp.learning.runtime.warm_start import nn_guess

@@ -26,7 +26,7 @@ from planner_scp.learning.runtime.set_model import (
     fit_normalisation,
     pack,
 )
-from planner_scp.learning.runtime.targets import prior_coefficients
+from planner_scp.learning.runtime.targets import REST_TO_REST, prior_coefficients
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = models_dir() / "obstacle_set"
@@ -46,7 +46,7 @@ def _synthetic(n: int = 120) -> tuple[np.ndarray, np.ndarray]:
     x = _padded(problems)
     boxes = np.nan_to_num(x[:, NUM_POSE:].reshape(n, -1, 6)[..., 0:3] - x[:, None, 0:3])
     bump = np.tanh(boxes.sum(axis=1))  # (n, 3): order-free function of the boxes
-    y = prior_coefficients(x[:, :NUM_POSE])
+    y = prior_coefficients(x[:, :NUM_POSE], REST_TO_REST)
     y[:, 0:12] += 0.05 * np.repeat(bump, 4, axis=1)
     return x, y
 
@@ -55,7 +55,7 @@ def _synthetic(n: int = 120) -> tuple[np.ndarray, np.ndarray]:
 def small_model() -> SetWarmStartModel:
     torch.manual_seed(0)
     x, y = _synthetic(60)
-    norm, tok = fit_normalisation(x, y - prior_coefficients(x[:, :NUM_POSE]))
+    norm, tok = fit_normalisation(x, y - prior_coefficients(x[:, :NUM_POSE], REST_TO_REST))
     return SetWarmStartModel(ObstacleSetNet(SetNetConfig(width=32, heads=2, layers=1, head_hidden=(64,))), norm, tok)
 
 

@@ -222,3 +222,35 @@ def test_a_trajectory_override_does_not_carry_over_to_the_next():
     assert set(second) == {f"plan_{k}" for k in ("time_step_s", "num_knots", "max_iterations", "osqp_max_iter",
                                                   "osqp_eps_abs", "osqp_eps_rel", "convergence_tolerance",
                                                   "initial_guess", "model_path")}
+
+
+def test_the_warm_start_goes_around_the_box_of_every_obs_seen_leg_of_the_flight_session():
+    """Issue 19, item 4: on each Obs_Seen trajectory's outbound leg of the shipped session (flight grid), the
+    shipped detector calls the problem in distribution and the nn guess that reaches the solver (after the
+    guess path) keeps clear of the box where the cold straight line goes through it."""
+    from planner_scp.core.problem import PlanProblem, State
+    from planner_scp.guesses.resolve import resolve_guess
+    from planner_scp.learning.runtime.ood import default_detector
+
+    mission = load_mission(ROOT / "config" / "missions" / "iss_conops.yaml")
+    detector = default_detector()
+    assert detector is not None
+    legs = 0
+    for trajectory in mission.trajectories:
+        if trajectory.category != "Obs_Seen":
+            continue
+        (a, b), *_ = trajectory.legs(mission.home)
+        problem = PlanProblem.create(mission.environment, State(np.array(a.position), np.array(a.orientation)),
+                                     State(np.array(b.position), np.array(b.orientation)),
+                                     obstacles=trajectory.obstacles, time_step_s=mission.defaults["time_step_s"])
+        assert not detector.is_ood(problem), trajectory.id
+
+        def clearance(kind: str) -> float:
+            guess, _ = resolve_guess(kind, problem)
+            return min(float(np.min(box.signed_distance(guess.x[:, :3])[0])) for box in trajectory.obstacles)
+
+        cold, nn = clearance("cold"), clearance("nn")
+        assert cold < 0.0, (trajectory.id, cold)  # the straight line crosses the box
+        assert nn > 0.0 and nn > cold + 0.1, (trajectory.id, cold, nn)
+        legs += 1
+    assert legs >= 4

@@ -15,7 +15,7 @@ training set does not use) the same worker solves, in turn:
 * ``fit``    (optional) warm start from the cubic fit of that solution replayed like the network's
   output: the best any cubic predictor can do; the gap warm -> fit is the learning error, the gap
   fit -> oracle the cost of the cubic representation;
-* ``prior``  (optional) the analytic rest-to-rest guess the network's output is a residual on
+* ``prior``  (optional) the analytic guess (rest-to-rest motion plus a detour around the box) the network's output is a residual on
   (:func:`planner_scp.learning.runtime.targets.prior_coefficients`), replayed the same way: what the
   network adds beyond it is the gap prior -> warm;
 * ``auto``   (optional, issue 6) the ``auto`` guess (:mod:`planner_scp.guesses.auto`: the best-scoring

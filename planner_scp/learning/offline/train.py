@@ -34,7 +34,7 @@ from planner_scp.core.quaternion import angle_between, normalize, slerp
 from planner_scp.learning.offline.dataset import Dataset, load
 from planner_scp.learning.runtime import polyfit
 from planner_scp.learning.runtime.model import Normalisation, WarmStartMLP, WarmStartModel, network_inputs
-from planner_scp.learning.runtime.targets import PRIOR_NAME, from_normalised, prior_coefficients, to_normalised
+from planner_scp.learning.runtime.targets import PRIOR_NAME, REST_TO_REST, from_normalised, prior_coefficients, to_normalised
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ class TrainConfig:
     val_fraction: float = 0.1
     test_fraction: float = 0.1
     threads: int = 0  # torch intra-op threads for training (0: torch's default)
-    prior: bool = True  # learn the residual from the analytic rest-to-rest guess (targets.prior_coefficients)
+    prior: bool = True  # learn the residual from the analytic guess (targets.prior_coefficients: DETOUR for the MLP)
     relative_inputs: bool = False  # goal and obstacle relative to the start (model.network_inputs; tried: no gain)
     architecture: str = "mlp"  # "mlp" (WarmStartMLP) or "set" (set_model.ObstacleSetNet)
     set_width: int = 64  # ObstacleSetNet sizes (architecture "set")
@@ -169,9 +169,9 @@ def fit_model(inputs: np.ndarray, targets: np.ndarray, split: dict[str, np.ndarr
     if config.threads:
         torch.set_num_threads(config.threads)
     tr, va = split["train"], split["val"]
-    prior = PRIOR_NAME if config.prior else None
+    prior = (REST_TO_REST if config.architecture == "set" else PRIOR_NAME) if config.prior else None
     if prior:
-        targets = targets - prior_coefficients(inputs)  # the network learns the residual
+        targets = targets - prior_coefficients(inputs[..., :20] if prior == PRIOR_NAME else inputs[..., :14], prior)
     frame = "start-relative" if config.relative_inputs else "world"
     model = _new_model(inputs[tr], targets[tr], config, prior, frame)
     norm = model.norm
@@ -266,7 +266,7 @@ def train(datasets: str | Path | Sequence[str | Path], output: str | Path | None
     pred = model.predict(inputs[test])
     metrics["test_trajectory_error"] = {"network": trajectory_errors(sub, pred),
                                         "cubic_fit": trajectory_errors(sub, targets[test]),
-                                        "prior_only": trajectory_errors(sub, prior_coefficients(inputs[test])),
+                                        "prior_only": trajectory_errors(sub, model.prior_of(inputs[test]) if model.prior else prior_coefficients(inputs[test][..., :14], REST_TO_REST)),
                                         "cold_guess": cold_errors(sub)}
     groups = {}
     for env in sorted(set(sub["environment"])):

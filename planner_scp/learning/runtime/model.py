@@ -30,7 +30,7 @@ from planner_scp.core.problem import PlanProblem
 from planner_scp.learning.runtime import polyfit
 from planner_scp.learning.runtime.features import FEATURE_NAMES, NO_OBSTACLE, NUM_FEATURES, encode
 from planner_scp.learning.runtime.model_files import read_model_files, write_model_files
-from planner_scp.learning.runtime.targets import PRIOR_NAME, prior_coefficients
+from planner_scp.learning.runtime.targets import PRIOR_NAME, PRIORS, prior_coefficients
 
 HIDDEN = (256, 512, 256)
 
@@ -162,8 +162,8 @@ class WarmStartModel:
     input_frame: str = "world"  # see network_inputs
 
     def __post_init__(self) -> None:
-        if self.prior not in (None, PRIOR_NAME):
-            raise ValueError(f"unknown output prior {self.prior!r} (known: {PRIOR_NAME})")
+        if self.prior not in (None, *PRIORS):
+            raise ValueError(f"unknown output prior {self.prior!r} (known: {', '.join(PRIORS)})")
         if self.input_frame not in INPUT_FRAMES:
             raise ValueError(f"unknown input frame {self.input_frame!r} (known: {', '.join(INPUT_FRAMES)})")
         self.net.eval()
@@ -190,7 +190,7 @@ class WarmStartModel:
     def prior_of(self, features: np.ndarray) -> np.ndarray:
         """The analytic part of the prediction (zeros when the model has no prior)."""
         f = np.asarray(features, dtype=float)
-        return prior_coefficients(f) if self.prior else np.zeros(f.shape[:-1] + (polyfit.NUM_COEFFICIENTS,))
+        return prior_coefficients(f, self.prior) if self.prior else np.zeros(f.shape[:-1] + (polyfit.NUM_COEFFICIENTS,))
 
     # ------------------------------------------------------------------ files
     def save(self, prefix: str | Path, extra: dict[str, Any] | None = None) -> tuple[Path, Path]:

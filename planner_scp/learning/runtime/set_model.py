@@ -48,7 +48,7 @@ from planner_scp.learning.runtime import polyfit
 from planner_scp.learning.runtime.features import FEATURE_NAMES, encode
 from planner_scp.learning.runtime.model import Normalisation
 from planner_scp.learning.runtime.model_files import read_model_files, write_model_files
-from planner_scp.learning.runtime.targets import PRIOR_NAME, prior_coefficients
+from planner_scp.learning.runtime.targets import REST_TO_REST, prior_coefficients
 
 ARCHITECTURE = "ObstacleSetNet"
 NUM_POSE = 14
@@ -223,11 +223,11 @@ class SetWarmStartModel:
     norm: Normalisation
     token_norm: TokenNormalisation
     metadata: dict[str, Any] = field(default_factory=dict)
-    prior: str | None = PRIOR_NAME
+    prior: str | None = REST_TO_REST  # reads the pose only: the boxes reach the network as tokens
 
     def __post_init__(self) -> None:
-        if self.prior not in (None, PRIOR_NAME):
-            raise ValueError(f"unknown output prior {self.prior!r} (known: {PRIOR_NAME})")
+        if self.prior not in (None, REST_TO_REST):
+            raise ValueError(f"unknown output prior {self.prior!r} (known: {REST_TO_REST})")
         self.net.eval()
         f32 = lambda a: torch.as_tensor(np.asarray(a, float), dtype=torch.float32)
         self._pose_mean, self._pose_std = f32(self.norm.input_mean), f32(self.norm.input_std)
@@ -259,7 +259,7 @@ class SetWarmStartModel:
     def prior_of(self, packed: np.ndarray) -> np.ndarray:
         """The analytic part of the prediction (reads the pose only; zeros when the model has no prior)."""
         f = np.asarray(packed, dtype=float)[..., :NUM_POSE]
-        return prior_coefficients(f) if self.prior else np.zeros(f.shape[:-1] + (polyfit.NUM_COEFFICIENTS,))
+        return prior_coefficients(f, self.prior) if self.prior else np.zeros(f.shape[:-1] + (polyfit.NUM_COEFFICIENTS,))
 
     # ------------------------------------------------------------------ files
     def save(self, prefix: str | Path, extra: dict[str, Any] | None = None) -> tuple[Path, Path]:
