@@ -30,6 +30,7 @@ def test_the_detour_goes_away_from_the_offset_and_clears_the_inflated_box():
     assert np.isclose(-peak[1], 0.15 + DETOUR_CLEARANCE - 0.05)  # the nearest point leaves the inflated box
     x, u = evaluate(prior_coefficients(f, DETOUR), 40)
     assert np.allclose(x[[0, -1], 3:6], 0.0)  # rest to rest: the hump's velocity vanishes at both ends
+    assert np.allclose(u[:, 0:3].mean(axis=0), 0.0, atol=1e-2)  # and its force integrates to no net impulse
     assert np.allclose(x[0, 0:3], 0.0) and np.allclose(x[-1, 0:3], [2.0, 0.0, 0.0])
     assert x[20, 1] < -0.5 * (0.15 + DETOUR_CLEARANCE)  # at mid-horizon it is beside the box
 

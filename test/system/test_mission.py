@@ -245,11 +245,11 @@ def test_the_warm_start_goes_around_the_box_of_every_obs_seen_leg_of_the_flight_
                                      obstacles=trajectory.obstacles, time_step_s=mission.defaults["time_step_s"])
         assert not detector.is_ood(problem), trajectory.id
 
-        def clearance(kind: str) -> float:
+        clear = {}
+        for kind in ("cold", "nn"):
             guess, _ = resolve_guess(kind, problem)
-            return min(float(np.min(box.signed_distance(guess.x[:, :3])[0])) for box in trajectory.obstacles)
-
-        cold, nn = clearance("cold"), clearance("nn")
+            clear[kind] = min(float(np.min(box.signed_distance(guess.x[:, :3])[0])) for box in trajectory.obstacles)
+        cold, nn = clear["cold"], clear["nn"]
         assert cold < 0.0, (trajectory.id, cold)  # the straight line crosses the box
         assert nn > 0.0 and nn > cold + 0.1, (trajectory.id, cold, nn)
         legs += 1

@@ -34,7 +34,13 @@ from planner_scp.core.quaternion import angle_between, normalize, slerp
 from planner_scp.learning.offline.dataset import Dataset, load
 from planner_scp.learning.runtime import polyfit
 from planner_scp.learning.runtime.model import Normalisation, WarmStartMLP, WarmStartModel, network_inputs
-from planner_scp.learning.runtime.targets import PRIOR_NAME, REST_TO_REST, from_normalised, prior_coefficients, to_normalised
+from planner_scp.learning.runtime.targets import (
+    PRIOR_NAME,
+    REST_TO_REST,
+    from_normalised,
+    prior_coefficients,
+    to_normalised,
+)
 
 
 @dataclass(frozen=True)
