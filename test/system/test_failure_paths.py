@@ -76,10 +76,11 @@ def test_replan_failed_after_the_last_attempt():
             assert message.startswith("replanning failed 2 times; last: planner 'fake' answered NO_PATH_EXISTS")
             assert "position tracking error" in values["last_violation"]
             assert values["replan_attempts"] == "2" and len(fake.goals) == 3  # the plan and two replans
+            # mob/state is its own topic: the last state may reach the collector after the motion's result
+            wait_for(lambda: _states(states)[-1:] == ["STOPPED"], 10, "the choreographer's state to end STOPPED")
             seen = _states(states)
             for state in ("CONTROLLING", "HALTING", "REPLANNING", "REPLAN_WAIT"):
                 assert state in seen, (state, seen)
-            assert seen[-1] == "STOPPED"
 
 
 def test_endpoint_position_tolerance_violation():
