@@ -90,7 +90,8 @@ def detour_peak(features: np.ndarray) -> np.ndarray:
     line's horizontal plane when start and goal are at one height, as on the granite table), which is
     the side cold GuSTO takes on most training problems, by the distance that takes the line's point
     nearest the centre out of the inflated box. With the centre on the line (offset under 1 mm) it goes
-    through the face across the line that needs the least push. The displacement is applied as the rest-to-rest hump :data:`HUMP`.
+    through the face across the line that needs the least push. The displacement is applied as the
+    rest-to-rest hump :data:`HUMP`.
     """
     f = np.asarray(features, dtype=float)
     r0, r1, centre, size = f[..., 0:3], f[..., 7:10], f[..., 14:17], f[..., 17:20]
