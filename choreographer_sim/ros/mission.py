@@ -209,7 +209,7 @@ class MissionRunner:
         chor_params = {"environment": env, "planner": m.fallback_planner}  # its own deadline (10 s, as Astrobee's)
         with SimSystem(domain_id=self.domain_id, bag_root=self.bag_root, run_id=run_id,
                        planner_params={"environment": env}, choreographer_params=chor_params,
-                       simulator_params=sim_params, ros_args=self.ros_args) as system:
+                       simulator_params=sim_params, ros_args=self.ros_args, planner_process=True) as system:
             self.system = system
             from diagnostic_msgs.msg import DiagnosticStatus
 

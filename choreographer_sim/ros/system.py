@@ -17,6 +17,9 @@ dictionaries given here (which win).
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -41,6 +44,9 @@ from planner_scp.ros.node import PlannerNode
 from planner_scp.ros.params import PARAMETERS as PLANNER_PARAMETERS
 from planner_scp.ros.qos import RELIABLE
 from planner_scp.ros.runtime import RosRuntime
+
+#: how the planner is started when it runs in a process of its own (the executable's entry point)
+PLANNER_PROCESS = "import sys; from planner_scp.ros.node import main; sys.exit(main())"
 
 #: Topics a run records (wait_ready waits until the recorder has each one).
 CORE_TOPICS = ("/mob/motion/result", "/mob/state", "/loc/pose", "/loc/truth/pose", "/gnc/ekf", "/gnc/ctl/command",
@@ -124,8 +130,28 @@ class MotionClient(Node):
             return self.results[key]
 
 
+def _start_planner_process(domain_id: int, params_files: Sequence[str], params: Mapping[str, Any] | None,
+                           log: Path) -> subprocess.Popen:
+    """The planner_scp node in a process of its own, on ``domain_id`` over loopback, output to ``log``."""
+    from planner_scp.ros.env import loopback_environment
+
+    args = [sys.executable, "-c", PLANNER_PROCESS, "--ros-args"]
+    for f in params_files:
+        args += ["--params-file", f]
+    for name, value in (params or {}).items():
+        args += ["-p", f"{name}:={value}"]
+    log.parent.mkdir(parents=True, exist_ok=True)
+    log_file = log.open("w")
+    proc = subprocess.Popen(args, env=loopback_environment(domain_id), stdout=log_file, stderr=subprocess.STDOUT)
+    proc.log_file, proc.log_path = log_file, str(log)  # closed and named by SimSystem
+    return proc
+
+
 class SimSystem:
-    """The one-process system (see the module docstring)."""
+    """The one-process system (see the module docstring); with ``planner_process`` the planner_scp node
+    runs in a process of its own instead (as Astrobee's planner runs in its own nodelet): in one CPython
+    process its plans share the GIL with the simulator, the recorder and the executor, and at a real-time
+    factor of 10 they ran several times slower than alone (bench/gil_contention.py has the mechanism)."""
 
     def __init__(self, *, domain_id: int | None = None, with_planner: bool = True, record: bool = True,
                  bag_root: str | Path = "bags", run_id: str = "",
@@ -133,8 +159,10 @@ class SimSystem:
                  choreographer_params: Mapping[str, Any] | None = None,
                  simulator_params: Mapping[str, Any] | None = None,
                  trapezoidal_params: Mapping[str, Any] | None = None,
-                 params_files: Sequence[str] | None = None, ros_args: Sequence[str] = (), threads: int = 4) -> None:
+                 params_files: Sequence[str] | None = None, ros_args: Sequence[str] = (), threads: int = 4,
+                 planner_process: bool = False) -> None:
         files = default_params_files() if params_files is None else list(params_files)
+        self.planner_process: subprocess.Popen | None = None
         args = ["choreographer_sim", "--ros-args"]
         for f in files:
             args += ["--params-file", f]
@@ -144,8 +172,13 @@ class SimSystem:
         try:
             self.recorder = self.runtime.add(RecorderNode(bag_root, run_id, context=ctx)) if record else None
             planner_kinds = {n: s.kind for n, s in PLANNER_PARAMETERS.items()}
-            self.planner = self.runtime.add(PlannerNode(
-                context=ctx, parameter_overrides=to_parameters(planner_params, planner_kinds))) if with_planner else None
+            self.planner = None
+            if with_planner and planner_process:
+                log = Path(bag_root) / f"{run_id or 'run'}.planner_scp.log"
+                self.planner_process = _start_planner_process(self.runtime.domain_id, files, planner_params, log)
+            elif with_planner:
+                self.planner = self.runtime.add(PlannerNode(
+                    context=ctx, parameter_overrides=to_parameters(planner_params, planner_kinds)))
             self.trapezoidal = self.runtime.add(TrapezoidalPlannerNode(
                 context=ctx, parameter_overrides=to_parameters(trapezoidal_params)))
             self.simulator = self.runtime.add(SimulatorNode(
@@ -155,6 +188,7 @@ class SimSystem:
                 self.simulator, context=ctx, parameter_overrides=to_parameters(choreographer_params, chor_kinds)))
             self.client = self.runtime.add(MotionClient(context=ctx))
         except BaseException:
+            self._stop_planner_process()
             self.runtime.close()
             raise
 
@@ -173,7 +207,8 @@ class SimSystem:
         """Until planners are registered and reachable, a pose is known, the client is connected and the
         recorder records ``topics`` and every other topic that has a publisher (so that nothing a run
         publishes from now on is lost); TimeoutError names what is missing."""
-        wanted = list(planners) if planners is not None else (["scp", "trapezoidal"] if self.planner else ["trapezoidal"])
+        with_scp = self.planner is not None or self.planner_process is not None
+        wanted = list(planners) if planners is not None else (["scp", "trapezoidal"] if with_scp else ["trapezoidal"])
         deadline = time.monotonic() + timeout_s
         while True:
             missing = [f"planner {p}" for p in wanted if not self.choreographer.planner_ready(p)]
@@ -185,6 +220,9 @@ class SimSystem:
                 missing += [f"recording {t}" for t in topics if not self.recorder.recording(t)]
                 if not missing:  # and every other topic that has a publisher by now
                     missing += [f"recording {t}" for t in self.recorder.caught_up()]
+            if self.planner_process is not None and self.planner_process.poll() is not None:
+                raise RuntimeError(f"the planner process exited with {self.planner_process.returncode} "
+                                   f"(log: {self._planner_log})")
             if not missing:
                 return
             if time.monotonic() > deadline:
@@ -196,9 +234,28 @@ class SimSystem:
         """Send a MOVE and wait for its result."""
         return self.client.wait_result(self.client.send_move(states), timeout_s)
 
+    @property
+    def _planner_log(self) -> str:
+        return getattr(self.planner_process, "log_path", "")
+
+    def _stop_planner_process(self) -> None:
+        """SIGINT (the node unregisters), then SIGKILL if it has not ended within 10 s."""
+        proc, self.planner_process = self.planner_process, None
+        if proc is None:
+            return
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
+        proc.log_file.close()
+
     def close(self) -> None:
-        """Stop everything. The other nodes stop first and the recorder drains its queues, then writes
-        the final bag summary, so the last messages of the run are in the bag."""
+        """Stop everything. The other nodes stop first (a planner process too) and the recorder drains its
+        queues, then writes the final bag summary, so the last messages of the run are in the bag."""
+        self._stop_planner_process()
         if self.recorder is not None and not self.runtime.closed:
             for node in self.runtime.nodes:
                 if node is not self.recorder:
