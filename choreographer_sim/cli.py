@@ -38,4 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--report", default=None, help="also write the post-flight report into this directory")
     m.add_argument("--real-time-factor", type=float, default=None,
                    help="sim time per wall time (default: the mission file's real_time_factor, else 10)")
+    m.add_argument("--stack-niceness", type=int, default=None,
+                   help="lower the priority of the simulator, choreographer and recorder by this much, so that "
+                        "they give way to the planner's process (default 10; 0 leaves it)")
     m.set_defaults(func=_cmd_mission)

@@ -18,6 +18,7 @@ mode, leg, ...) so that the post-flight analysis can label the plans from the ba
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import threading
 import time
@@ -42,6 +43,7 @@ TOLERANCE_CODES = range(-26, -21)  # TOLERANCE_VIOLATION_*
 CANCELLED = -38
 MISSION_TOPICS = ("/mission/event", "/mob/planner_scp/plan/status", "/mob/planner_scp/plan/result",
                   "/mob/planner_scp/plan/initial_guess")
+STACK_NICENESS = 10  # `planner-scp mission`: the stack's process gives way to the planner's (give_way_to_planner)
 LOST_VARIANCE = 50.0  # gnc/ekf position variance of a lost estimate (the simulator reports 1e2)
 
 
@@ -116,8 +118,9 @@ class MissionRunner:
 
     def __init__(self, mission: Mission, bag_root: str | Path = "bags", real_time_factor: float | None = None,
                  domain_id: int | None = None, out: Callable[[str], None] = print, leg_timeout_s: float = 600.0,
-                 quiet_nodes: bool = True):
+                 quiet_nodes: bool = True, stack_niceness: int = 0):
         self.mission = mission
+        self.stack_niceness = stack_niceness
         self.bag_root = Path(bag_root)
         self.real_time_factor = real_time_factor or mission.real_time_factor
         self.load = LoadGauge()
@@ -219,10 +222,11 @@ class MissionRunner:
             self._pub_hazard = system.client.create_publisher(PointStamped, "mob/mapper/hazard", RELIABLE)
             self.telemetry = _Telemetry(system.client)
             system.wait_ready(timeout_s=60.0, topics=(*CORE_TOPICS, *MISSION_TOPICS))
+            niceness = give_way_to_planner(self.stack_niceness)
             self.load.calibrate()
             summary = MissionSummary(m.name, str(system.bag_path))
             self._event("session_start", f"mission {m.name}", mission=m.name, environment=env,
-                        trajectories=len(m.trajectories))
+                        trajectories=len(m.trajectories), stack_niceness=niceness)
             self.out(f"mission {m.name}: {len(m.trajectories)} trajectories in '{env}', bag {system.bag_path}")
             for label, pose in (("undock", m.undock), ("home", m.home)):
                 if label == "undock":  # Astrobee's dock action: its own straight move, exempt from zone validation
@@ -400,6 +404,17 @@ class LoadGauge:
         return min(self._once(), self._once()) / self.reference
 
 
+def give_way_to_planner(increment: int) -> int:
+    """Lower this process's CPU priority by ``increment`` (0: leave it) and return its niceness.
+
+    The mission's own process holds the stand-ins for what in flight runs elsewhere (the simulator is the
+    physics, the recorder and choreographer have their own processors' share), while the planner_scp node
+    runs in a child started before this call, which keeps the old priority. On a small machine the stack's
+    threads would otherwise take CPU from the plan that the choreographer's wall-clock deadline is timing;
+    when they give way, sim time slips (the simulator's design) while the robot holds its pose."""
+    return os.nice(increment) if increment > 0 else os.nice(0)
+
+
 def run_mission_cli(args: argparse.Namespace) -> int:
     try:
         mission = load_mission(args.mission)
@@ -408,7 +423,9 @@ def run_mission_cli(args: argparse.Namespace) -> int:
         return 2
     only = [s.strip() for s in args.only.split(",")] if args.only else None
     runner = MissionRunner(mission, bag_root=args.bag_root or "bags",
-                           real_time_factor=getattr(args, "real_time_factor", None))
+                           real_time_factor=getattr(args, "real_time_factor", None),
+                           stack_niceness=STACK_NICENESS if getattr(args, "stack_niceness", None) is None
+                           else args.stack_niceness)
     summary = runner.run(only)
     if args.report:
         from choreographer_sim.analysis.report import analyze

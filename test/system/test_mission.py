@@ -140,6 +140,20 @@ def test_bad_mission_is_rejected_with_the_field(mutate, field):
     assert err.value.field == field
 
 
+def test_the_stack_gives_way_to_the_planner_process_started_before_it():
+    # in a process of its own (niceness cannot be raised back): the child keeps the old priority
+    code = ("import os, subprocess, sys\n"
+            "from choreographer_sim.ros.mission import give_way_to_planner\n"
+            "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'])\n"
+            "base = os.nice(0)\n"
+            "print(base, give_way_to_planner(0), give_way_to_planner(7), os.getpriority(os.PRIO_PROCESS, child.pid))\n"
+            "child.kill()\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    base, unchanged, lowered, child = map(int, proc.stdout.split())
+    assert unchanged == base and lowered == min(base + 7, 19) and child == base
+
+
 def test_bad_mission_file_flies_nothing(tmp_path):
     bad = tmp_path / "bad.yaml"
     data = yaml.safe_load(SHORT.read_text())
