@@ -7,9 +7,11 @@ Reproduce the shipped model and the committed figures::
 
     planner-scp dataset datasets/train-n40                       # ~13,000 cold solves, all cores
     planner-scp train datasets/train-n40 -o planner_scp/models/default
-    planner-scp evaluate -o bench/learning/n40-auto --per-category 100    # issues 3 and 6: 12 sets
-    planner-scp evaluate -o bench/learning/n800-duals --num-knots 800 --per-category 5 --shard-size 1 \
-        --category TransOnly --category Trans+RotOnly --category Obs_Seen --category Obs_OOD --no-auto --no-set-model
+    planner-scp evaluate -o bench/learning/n40 --num-knots 40 --per-category 100 \
+        --category TransOnly --category Trans+RotOnly --category Obs_Seen --category Obs_OOD
+    planner-scp evaluate -o bench/learning/n800 --num-knots 800 --per-category 10 --shard-size 1 \
+        --category TransOnly --category Trans+RotOnly --category Obs_Seen --category Obs_OOD \
+        --no-ablations --no-diagnostics --no-set-model
 
 The obstacle-set model (``nn_set``; docs/benchmarks.md compares it with the MLP)::
 
