@@ -26,6 +26,17 @@ def _cmd_mission(args: argparse.Namespace) -> int:
     return run_mission_cli(args)
 
 
+def _niceness(text: str) -> int:
+    """``--stack-niceness``: a whole number from 0 (leave the priority) to 19 (the lowest)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if not 0 <= value <= 19:
+        raise argparse.ArgumentTypeError(f"{value} is outside 0..19")
+    return value
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("analyze", help="post-flight analysis from bags: Table I, figures, HTML report")
     p.add_argument("bags", nargs="+", help="rosbag2 directories (metadata.yaml + .mcap)")
@@ -38,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--report", default=None, help="also write the post-flight report into this directory")
     m.add_argument("--real-time-factor", type=float, default=None,
                    help="sim time per wall time (default: the mission file's real_time_factor, else 10)")
-    m.add_argument("--stack-niceness", type=int, default=None,
+    m.add_argument("--stack-niceness", type=_niceness, default=None,
                    help="lower the priority of the simulator, choreographer and recorder by this much, so that "
                         "they give way to the planner's process (default 10; 0 leaves it)")
     m.set_defaults(func=_cmd_mission)

@@ -154,6 +154,15 @@ def test_the_stack_gives_way_to_the_planner_process_started_before_it():
     assert unchanged == base and lowered == min(base + 7, 19) and child == base
 
 
+@pytest.mark.parametrize("value", ["-3", "20", "high"])
+def test_a_bad_stack_niceness_is_refused_naming_the_option(tmp_path, value):
+    proc = subprocess.run([sys.executable, "-m", "planner_scp.cli", "mission", str(SHORT), "--bag-root",
+                           str(tmp_path / "bags"), "--stack-niceness", value], capture_output=True, text=True,
+                          timeout=120, check=False, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 2 and "--stack-niceness" in proc.stderr and value in proc.stderr
+    assert not (tmp_path / "bags").exists()
+
+
 def test_bad_mission_file_flies_nothing(tmp_path):
     bad = tmp_path / "bad.yaml"
     data = yaml.safe_load(SHORT.read_text())
