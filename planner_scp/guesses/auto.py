@@ -1,12 +1,13 @@
 """The ``auto`` initial guess: score several candidates cheaply before the first QP, start from the best.
 
-Candidates: the straight line (``cold``), the geometric path around the obstacles, the straight line
-pushed out of the boxes (``pushed``, where it crosses one), and whatever the registry offers
+Candidates: the straight line (``cold``), the geometric path around the keep-outs (obstacles and zone
+keep-outs), the straight line pushed out of the boxes (``pushed``, where it crosses one), and whatever the registry offers
 (:func:`~planner_scp.guesses.registry.candidate_sources`: the learning room's network guess ``nn``,
 when a model is available and its input is not out of distribution; it goes first, so it wins ties).
 Each is scored on what makes GuSTO's first iterations expensive, all in the QP's scaled units:
 
-* collision depth: summed keep-out violation ``max(d_safe - sd, 0)`` over knots and boxes;
+* collision depth: summed keep-out violation ``max(d_safe - sd, 0)`` over knots and boxes (the obstacles
+  and the zone keep-outs);
 * dynamics residual: summed ``|psi(x_k, u_k) - x_{k+1}|`` of the true discrete dynamics;
 * limit violations: summed excess of ``||v||, ||w||, ||F||, ||M||`` over their limits;
 * predicted cost: the guess's mean control cost per knot, normalised at full force.
@@ -66,7 +67,7 @@ def score(problem: PlanProblem, traj: Trajectory, kind: str) -> CandidateScore:
     lim = problem.limits
     x, u = traj.x, traj.u
     depth = 0.0
-    for box in problem.obstacles:
+    for box in problem.keep_outs:  # the obstacles and the zone keep-outs, as the paths of guesses.geometric
         sd, _ = box.signed_distance(x[:, R])
         depth += float(np.sum(np.maximum(problem.safe_distance - sd, 0.0)))
     psi, _, _ = discretize(x[:-1], u, problem.dt, problem.robot)

@@ -1,5 +1,9 @@
 """A geometric initial guess: a collision-free path around the keep-out boxes, time-parametrised.
 
+The boxes are all the plan keeps out of (``PlanProblem.keep_outs``): the virtual obstacles and the zone
+keep-outs near the move (Astrobee's keep-out zones, the notches of the keep-in union), so that a path
+never threads a gap between an obstacle and a zone that is narrower than the safe distance each side.
+
 Path: the straight line when it clears every box inflated by the safe distance; otherwise the
 shortest path on a grid over the keep-in box (scipy's Dijkstra on the free cells, 26-connected,
 8 on the planar table), shortened by line-of-sight pruning. A second path, :func:`pushed_waypoints`,
@@ -52,7 +56,7 @@ def grid_path(problem: PlanProblem, resolution: float = GRID_RESOLUTION) -> np.n
     axes = [lo[i] + resolution * np.arange(shape[i]) for i in range(3)]
     centers = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     free = np.ones(len(centers), bool)
-    for box in problem.obstacles:
+    for box in problem.keep_outs:
         sd, _ = box.signed_distance(centers)
         free &= sd >= problem.safe_distance + 0.5 * np.sqrt(3.0) * resolution  # every grid edge stays clear
     idx = np.arange(len(centers)).reshape(shape)
@@ -99,7 +103,7 @@ def shortcut(points: np.ndarray, boxes: list[Box], clearance: float) -> np.ndarr
 
 def waypoints(problem: PlanProblem) -> np.ndarray:
     """Collision-free waypoints from start to goal (the straight line when it is free)."""
-    boxes, clearance = list(problem.obstacles), problem.safe_distance
+    boxes, clearance = list(problem.keep_outs), problem.safe_distance
     a, b = problem.start.position, problem.goal.position
     if segment_is_free(a, b, boxes, clearance):
         return np.vstack([a, b])
@@ -120,7 +124,7 @@ def pushed_waypoints(problem: PlanProblem) -> np.ndarray | None:
     collision-free on that side. None when the straight line is clear (nothing to push) or the
     pushed line still crosses a box.
     """
-    boxes, clearance = list(problem.obstacles), problem.safe_distance
+    boxes, clearance = list(problem.keep_outs), problem.safe_distance
     a, b = problem.start.position, problem.goal.position
     if segment_is_free(a, b, boxes, clearance):
         return None
@@ -142,10 +146,13 @@ def pushed_waypoints(problem: PlanProblem) -> np.ndarray | None:
             faces = sorted((float(np.abs(pts[inside, i] - plane).sum()), i, plane, side)
                            for i in axes for side, plane in ((-1, inflated.lo[i]), (1, inflated.hi[i]))
                            if lo_k[i] <= plane <= hi_k[i])
+            # a face opposite the entry would cut through the box; one towards a keep-out the line
+            # cleared would squeeze it into a gap narrower than the safe distance on both sides
+            kept_clear = [box] + [o for o in boxes if o is not box and _polyline_is_free(pts, [o], clearance)]
             for _, i, plane, side in faces:
                 trial = pts.copy()
                 trial[near, i] = np.maximum(pts[near, i], plane) if side > 0 else np.minimum(pts[near, i], plane)
-                if _polyline_is_free(trial, [box], clearance):  # a face opposite the entry would cut through
+                if _polyline_is_free(trial, kept_clear, clearance):
                     pts, moved = trial, True
                     break
             else:

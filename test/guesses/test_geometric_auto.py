@@ -111,3 +111,23 @@ def test_pushed_path_on_the_table_stays_on_the_table(granite):
     g = pushed_guess(pb)
     assert g is not None and np.allclose(g.x[:, 2], granite.plane_z)
     assert np.min(pb.obstacles[0].signed_distance(g.x[:, :3])[0]) >= pb.safe_distance - 1e-6
+
+
+def test_the_paths_keep_clear_of_the_zone_keep_outs_too(iss):
+    """The mission's T18: a 0.7 m box under the keep-in union's notch leaves a gap above it (0.57 m) narrower
+    than the safe distance on both sides; the least push goes over the top into that gap. The paths keep
+    clear of every keep-out the plan has (obstacles and zone keep-outs), so they go round another side."""
+    from planner_scp.core.problem import Box
+    from planner_scp.guesses.geometric import pushed_guess, pushed_waypoints
+
+    notch = Box(np.array([9.9, -9.236, 5.918]), np.array([12.336, -6.5, 6.2]))
+    pb = make_problem(iss, [10.9, -7.5, 4.9], [11.5, -9.0, 5.2], obstacles=[([10.85, -8.65, 4.65], [11.55, -7.95, 5.35])],
+                      num_knots=40, zone_keepouts=[notch])
+    assert pb.keep_outs[-1] is notch
+    for points in (pushed_waypoints(pb), waypoints(pb)):
+        assert points is not None and len(points) > 2
+        assert all(segment_is_free(a, b, pb.keep_outs, pb.safe_distance - 1e-3) for a, b in itertools.pairwise(points))
+    for guess in (pushed_guess(pb), geometric_guess(pb)):
+        for box in pb.keep_outs:
+            assert np.min(box.signed_distance(guess.x[:, :3])[0]) >= pb.safe_distance - 1e-6
+    assert np.max(pushed_guess(pb).x[:, 2]) < 5.35  # not over the top
