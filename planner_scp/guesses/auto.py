@@ -1,9 +1,10 @@
 """The ``auto`` initial guess: score several candidates cheaply before the first QP, start from the best.
 
-Candidates: the straight line (``cold``), the geometric path around the keep-outs (obstacles and zone
-keep-outs), the straight line pushed out of the boxes (``pushed``, where it crosses one), and whatever the registry offers
-(:func:`~planner_scp.guesses.registry.candidate_sources`: the learning room's network guess ``nn``,
-when a model is available and its input is not out of distribution; it goes first, so it wins ties).
+Candidates: the straight line (``cold``), the geometric path around the keep-outs (obstacles and
+zone keep-outs), the straight line pushed out of the boxes (``pushed``, where it crosses one), and
+whatever the registry offers (:func:`~planner_scp.guesses.registry.candidate_sources`: the learning
+room's network guess ``nn``, when a model is available and its input is not out of distribution; it
+goes first, so it wins ties).
 Each is scored on what makes GuSTO's first iterations expensive, all in the QP's scaled units:
 
 * collision depth: summed keep-out violation ``max(d_safe - sd, 0)`` over knots and boxes (the obstacles
