@@ -95,8 +95,9 @@ def candidates(problem: PlanProblem, cold: Trajectory | None = None) -> list[tup
 
 
 def is_convex(problem: PlanProblem) -> bool:
-    """No keep-out box and no attitude change beyond the goal tolerance: GuSTO's QP is the problem."""
-    return not problem.obstacles and _rotation(problem) <= problem.goal_attitude_tolerance
+    """No keep-out box (obstacle or zone keep-out) and no attitude change beyond the goal tolerance:
+    GuSTO's QP is the problem."""
+    return not problem.keep_outs and _rotation(problem) <= problem.goal_attitude_tolerance
 
 
 def cold_suffices(problem: PlanProblem, cold: Trajectory | None = None) -> bool:

@@ -131,3 +131,18 @@ def test_the_paths_keep_clear_of_the_zone_keep_outs_too(iss):
         for box in pb.keep_outs:
             assert np.min(box.signed_distance(guess.x[:, :3])[0]) >= pb.safe_distance - 1e-6
     assert np.max(pushed_guess(pb).x[:, 2]) < 5.35  # not over the top
+
+
+def test_a_translation_across_a_zone_keep_out_is_not_convex(iss):
+    """A zone keep-out is a keep-out: a pure translation whose straight line crosses one is not the convex
+    case, and auto starts from a path that clears it instead of the line."""
+    from planner_scp.core.problem import Box
+    from planner_scp.guesses.auto import auto_guess
+
+    zone = Box(np.array([10.7, -7.2, 4.6]), np.array([11.1, -6.8, 5.1]))
+    free = make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85], num_knots=30)
+    across = make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85], num_knots=30, zone_keepouts=[zone])
+    assert is_convex(free) and not is_convex(across)
+    guess, kind = auto_guess(across)
+    assert kind != "auto:cold"
+    assert np.min(zone.signed_distance(guess.x[:, :3])[0]) >= across.safe_distance - 1e-6
