@@ -18,6 +18,7 @@ loopback-only where none is set: :mod:`planner_scp.ros.env`).
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import signal
 import sys
 import threading
@@ -30,6 +31,9 @@ from rclpy.exceptions import ParameterException
 from planner_scp.ros.env import configure_node_environment
 
 PARAMS_FILE = "choreographer_sim.yaml"
+#: once asked to stop, a node process that has not exited after this long prints every thread's stack
+#: to its log and exits with status 1 (faulthandler's watchdog): a stuck teardown never hangs its caller
+SHUTDOWN_GRACE_S = 20.0
 
 
 def _split(argv: Sequence[str]) -> tuple[list[str], list[str]]:
@@ -60,7 +64,9 @@ def spin_node(prog: str, make: Callable[[Any], Any], ros_args: Sequence[str], pa
 
     The signals only set a flag that the spin loop polls every 0.1 s, so a node without timers (the
     trapezoidal planner) stops as promptly as the others and every node is destroyed in order (the
-    recorder's bag gets its final summary).
+    recorder's bag gets its final summary). A teardown that takes longer than ``SHUTDOWN_GRACE_S``
+    (seen once: the choreographer still alive 30 s after SIGINT in test_separate_processes) ends
+    the process with every thread's stack in its log.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -80,8 +86,14 @@ def spin_node(prog: str, make: Callable[[Any], Any], ros_args: Sequence[str], pa
     executor = MultiThreadedExecutor(num_threads=4, context=context)
     executor.add_node(node)
     stop = threading.Event()
+
+    def _on_signal(*_: Any) -> None:
+        if not stop.is_set():
+            faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S, exit=True)
+        stop.set()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, _on_signal)
     try:
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)
