@@ -85,6 +85,10 @@ def test_separate_processes_fly_a_move_into_a_bag(tmp_path):
                          60, "both planners to register")
                 wait_for(lambda: seen.get("/loc/pose"), 30, "the simulator's loc/pose")
                 wait_for(lambda: client._pub.get_subscription_count() >= 2, 30, "choreographer and recorder")
+                # the recorder subscribes to a topic once it has discovered it: to the planner's result topic
+                # (its subscription and the choreographer's) before the move, or the bag can miss the result
+                wait_for(lambda: client.count_subscribers("/mob/planner_scp/plan/result") >= 2, 30,
+                         "the recorder on the planner's result topic")
                 # the collector above seeing both registrations does not mean the choreographer (another
                 # process) has: until it has, a MOVE is refused "not registered"; ask again then
                 deadline = time.monotonic() + 60
