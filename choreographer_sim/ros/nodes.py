@@ -65,8 +65,8 @@ def spin_node(prog: str, make: Callable[[Any], Any], ros_args: Sequence[str], pa
     The signals only set a flag that the spin loop polls every 0.1 s, so a node without timers (the
     trapezoidal planner) stops as promptly as the others and every node is destroyed in order (the
     recorder's bag gets its final summary). A teardown that takes longer than ``SHUTDOWN_GRACE_S``
-    (seen once: the choreographer still alive 30 s after SIGINT in test_separate_processes) ends
-    the process with every thread's stack in its log.
+    ends the process with every thread's stack in its log, so that a stuck DDS or executor shutdown
+    never hangs whoever stopped it and names the call it stuck in.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor

@@ -133,7 +133,7 @@ def test_separate_processes_fly_a_move_into_a_bag(tmp_path):
 
 
 STUCK_NODE = """
-import os, signal, sys, threading, time
+import os, signal, sys, time
 from rclpy.node import Node
 from choreographer_sim.ros import nodes
 nodes.SHUTDOWN_GRACE_S = 1.0
@@ -141,12 +141,15 @@ nodes.SHUTDOWN_GRACE_S = 1.0
 class Stuck(Node):
     def __init__(self, context):
         super().__init__("stuck_teardown", context=context)
-        self.create_timer(0.2, lambda: print("spinning", flush=True))
+        self.create_timer(0.2, self._once)
+
+    def _once(self):  # runs only once the node spins, i.e. after its signal handlers are in place
+        print("spinning", flush=True)
+        os.kill(os.getpid(), signal.SIGINT)
 
     def destroy_node(self):
         time.sleep(120)
 
-threading.Timer(1.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
 sys.exit(nodes.spin_node("stuck", Stuck, []))
 """
 
@@ -156,9 +159,8 @@ def test_a_node_whose_teardown_hangs_still_exits_with_its_stacks_in_the_log():
     with ros_env.reserve_domain_id() as lease:
         env = ros_env.loopback_environment(lease.domain_id)
         env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-        t0 = time.monotonic()
+        # without the watchdog the 120 s teardown outlives the timeout and the run raises TimeoutExpired
         proc = subprocess.run([sys.executable, "-c", STUCK_NODE], env=env, capture_output=True, text=True, timeout=60,
                               check=False)
     assert proc.returncode == 1, proc.stderr[-2000:]
-    assert time.monotonic() - t0 < 50  # not the 120 s of the stuck teardown
     assert "spinning" in proc.stdout and "destroy_node" in proc.stderr  # the stuck frame is in the dump
