@@ -361,6 +361,37 @@ def repair(bag_dir: str | Path) -> RepairReport:
                         "" if not finished else "the file was complete; rewritten anyway")
 
 
+def lost_messages(bag_dir: str | Path) -> dict[str, int]:
+    """Messages each topic lost between its publisher and the recorder, from the gaps in the publication
+    sequence numbers the recorder stored with every message (the DDS writer's count).
+
+    Only topics whose recorded sequence numbers rise throughout are counted: those have one writer (a
+    topic with several, such as /rosout, interleaves their counts and is left out). Messages published
+    before the recorder subscribed are not gaps and do not count.
+    """
+    from mcap.reader import NonSeekingReader
+
+    last: dict[str, int] = {}
+    lost: dict[str, int] = {}
+    mixed: set[str] = set()
+    for path in sorted(Path(bag_dir).glob("*.mcap")):
+        with path.open("rb") as fh:
+            for _schema, channel, message in NonSeekingReader(fh).iter_messages():
+                topic, seq = channel.topic, message.sequence
+                if topic in mixed:
+                    continue
+                if topic in last:
+                    if seq <= last[topic]:
+                        mixed.add(topic)
+                        lost.pop(topic, None)
+                        continue
+                    lost[topic] += seq - last[topic] - 1
+                else:
+                    lost[topic] = 0
+                last[topic] = seq
+    return lost
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m choreographer_sim.bag repair <bag_dir>``: make a torn bag readable (no ROS needed)."""
     import argparse

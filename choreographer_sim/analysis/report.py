@@ -14,6 +14,7 @@ import numpy as np
 from choreographer_sim.analysis import figures
 from choreographer_sim.analysis.flightlog import FlightLog, LegRecord, MotionRecord, PathArrays, read_bags
 from choreographer_sim.analysis.tables import CATEGORIES, mean_ci, pairs, table_one, write_table
+from choreographer_sim.bag import lost_messages
 
 
 @dataclass
@@ -146,6 +147,8 @@ def analyze(bags: list[str | Path], out_dir: str | Path) -> dict:
         "table1": {f"{c}|{m}": vars(cell) for (c, m), cell in cells.items()},
         "paired_reduction": {},
         "topic_counts": log.topic_counts,
+        # per bag and topic, messages published but never recorded (gaps in the publication sequence numbers)
+        "lost_messages": {bag: lost_messages(bag) for bag in log.bags},
         "flown_source": log.flown_source,
     }
     for cat in CATEGORIES:
@@ -158,6 +161,18 @@ def analyze(bags: list[str | Path], out_dir: str | Path) -> dict:
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     _write_html(out, md.read_text(), fig_it, fig_pair, traj_figs, track, summary)
     return summary
+
+
+def _lost_line(lost: dict[str, dict[str, int]]) -> str:
+    """The report's line on messages the recorder lost (one-writer topics, from their sequence numbers)."""
+    total: dict[str, int] = {}
+    for per_bag in lost.values():
+        for topic, n in per_bag.items():
+            if n:
+                total[topic] = total.get(topic, 0) + n
+    if not total:
+        return "The recorder lost no message of a one-writer topic."
+    return html.escape("Messages lost before the recorder: " + ", ".join(f"{t} {n}" for t, n in sorted(total.items())))
 
 
 def _write_html(out: Path, table_md: str, fig_it: Path, fig_pair: Path, traj_figs: list[Path], track: list[dict],
@@ -177,7 +192,7 @@ def _write_html(out: Path, table_md: str, fig_it: Path, fig_pair: Path, traj_fig
     doc = f"""<!doctype html><html><head><meta charset="utf-8"><title>planner_scp post-flight report</title></head>
 <body style="font-family:sans-serif;max-width:1100px;margin:auto">
 <h1>Post-flight report</h1><p>Bags: {html.escape(', '.join(summary['bags']))}; {summary['labelled_plans']} labelled plans,
-{summary['legs']} legs, {summary['aborted_legs']} aborted.</p>
+{summary['legs']} legs, {summary['aborted_legs']} aborted. {_lost_line(summary['lost_messages'])}</p>
 <h2>Table I: cold vs warm</h2>{md_table(table_md)}<ul>{red}</ul>
 <h2>Iterations</h2>{_img(fig_it)}<h2>Paired instances</h2>{_img(fig_pair)}
 <h2>Tracking and aborts</h2><table border=1 cellspacing=0 cellpadding=3><tr><th>trajectory</th><th>category</th>
