@@ -1,8 +1,9 @@
 """Read one or more rosbag2/MCAP bags of mission runs into plain Python records.
 
 Only the bags are read (rosbags' AnyReader), never any planner memory. Plans are labelled with
-the mission leg active when their status was published (``/mission/event`` leg_start/leg_end
-events carry trajectory id, category, cold/warm mode and leg index). A corrupt or truncated bag
+their mission leg (``/mission/event`` leg_start/leg_end events carry trajectory id, category,
+cold/warm mode and leg index): by the plan goal ids the leg_end names, else (older bags) by the
+leg active when the recorder took the status. A corrupt or truncated bag
 raises :class:`BagError` naming the file and saying how much was read before the damage.
 
 Two time bases live in a bag and are never mixed: *log time* (when the recorder received a
@@ -58,7 +59,7 @@ def _num(text: str) -> float | int | str:
 
 
 _TEXT_KEYS = {"goal_id", "trajectory", "category", "mode", "event", "initial_guess", "plan_status", "reason",
-              "motion_goal_id", "plan_goal_id", "control_start_stamp", "control_end_stamp"}
+              "motion_goal_id", "plan_goal_id", "plan_goal_ids", "control_start_stamp", "control_end_stamp"}
 
 
 def _values(msg) -> dict[str, object]:
@@ -292,6 +293,7 @@ def read_bags(paths: list[str | Path]) -> FlightLog:
         except Exception as exc:  # noqa: BLE001 - any reader failure becomes a clear, file-named error
             raise BagError(path, f"corrupt or truncated bag: {type(exc).__name__}: {exc}", count) from None
         log.bags.append(str(path))
+        _label_named_plans([p for p in log.plans if p.bag == str(path)], [lg for lg in log.legs if lg.bag == str(path)])
         for topic in FLOWN_SOURCES:
             log_t, stamps, pos, quat = poses[topic]
             if log_t:
@@ -302,6 +304,28 @@ def read_bags(paths: list[str | Path]) -> FlightLog:
                 break
         log.control_segments[str(path)] = sorted(segments.items())
     return log
+
+
+def _label_named_plans(plans: list[PlanRecord], legs: list[LegRecord]) -> None:
+    """Give each plan status the leg whose leg_end names its goal (``plan_goal_ids``), whenever it arrived.
+
+    Arrival order labels the rest (a bag without the ids): the status of a plan that a leg names but that
+    the recorder took after that leg's end would otherwise go unlabelled, and one taken inside the window
+    of a leg that names its plans, but not this one, is not that leg's.
+    """
+    owner: dict[str, LegRecord] = {}
+    naming: set[tuple[str, str, int]] = set()
+    for leg in legs:
+        ids = str(leg.values.get("plan_goal_ids", "")).split()
+        if ids:
+            naming.add((leg.trajectory, leg.mode, leg.leg))
+        owner.update({gid: leg for gid in ids})
+    for rec in plans:
+        leg = owner.get(rec.goal_id)
+        if leg is not None:
+            rec.trajectory, rec.category, rec.mode, rec.leg = leg.trajectory, leg.category, leg.mode, leg.leg
+        elif (rec.trajectory, rec.mode, rec.leg) in naming:
+            rec.trajectory, rec.category, rec.mode, rec.leg = "", "", "", -1
 
 
 def _goal_key(header) -> str:

@@ -159,6 +159,7 @@ class _Motion:
     received: float
     planner: str = ""
     plan_id: GoalId | None = None
+    plan_ids: list[str] = field(default_factory=list)  # every plan goal this motion sent, in order
     pose_deadline: float | None = None  # set while the goal waits for a fresh loc/pose (monotonic s)
     plan_phase: str = ""  # connecting | configuring | waiting
     plan_connect_deadline: float = 0.0
@@ -438,6 +439,7 @@ class ChoreographerNode(Node):
             return
         m.planner = name
         m.plan_id = self._new_plan_id()
+        m.plan_ids.append(str(m.plan_id))
         m.plan_phase = "connecting"
         m.plan_started = time.monotonic()
         m.plan_connect_deadline = m.plan_started + self._values["timeout_plan_connected"]
@@ -791,6 +793,7 @@ class ChoreographerNode(Node):
             m.values["control_end_stamp"] = str(_stamp_id(fb.stamp_ns))
         values = {k: v for k, v in m.values.items() if k not in ("plan_states", "plan_parameters")}
         values.update({"planner": m.planner, "plan_goal_id": str(m.plan_id) if m.plan_id else "",
+                       "plan_goal_ids": " ".join(m.plan_ids),
                        "replan_attempts": m.replans, "duration_s": time.monotonic() - m.received,
                        "flight_mode": m.mode.name})
         self._motion = None

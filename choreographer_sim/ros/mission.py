@@ -45,6 +45,20 @@ MISSION_TOPICS = ("/mission/event", "/mob/planner_scp/plan/status", "/mob/planne
                   "/mob/planner_scp/plan/initial_guess")
 STACK_NICENESS = 10  # `planner-scp mission`: the stack's process gives way to the planner's (give_way_to_planner)
 LOST_VARIANCE = 50.0  # gnc/ekf position variance of a lost estimate (the simulator reports 1e2)
+FLIGHT_TELEMETRY_HZ = 62.5  # Astrobee's loc/*, gnc/* rate (sim time)
+CLOCK_HZ = 10.0  # /clock, Hz of sim time, where the wall rate allows
+#: the most messages a second of wall time, per topic, that the mission asks of its simulator: its seven
+#: telemetry topics and /clock all reach the recorder in the stack's one Python process, which shares them
+#: with the simulator's stepping; at 62.5 Hz of sim time a 10x session offered it ~4,000 messages a second,
+#: and it dropped most of them (and took CPU from the planner's process)
+TELEMETRY_WALL_HZ = 50.0
+
+
+def telemetry_rates_hz(real_time_factor: float) -> tuple[float, float]:
+    """The simulator's telemetry and /clock rates (Hz of sim time) for a session at ``real_time_factor``: the
+    flight's 62.5 Hz and 10 Hz where they stay under TELEMETRY_WALL_HZ of wall time, else that / factor."""
+    cap = TELEMETRY_WALL_HZ / real_time_factor
+    return min(FLIGHT_TELEMETRY_HZ, cap), min(CLOCK_HZ, cap)
 
 
 @dataclass
@@ -207,8 +221,10 @@ class MissionRunner:
         t0 = time.monotonic()
         env = m.environment.name
         run_id = new_run_id(m.name)
+        telemetry_hz, clock_hz = telemetry_rates_hz(self.real_time_factor)
         sim_params = {"environment": env, "initial_position": list(m.dock.position),
-                      "initial_orientation": list(m.dock.orientation), "real_time_factor": self.real_time_factor}
+                      "initial_orientation": list(m.dock.orientation), "real_time_factor": self.real_time_factor,
+                      "telemetry_rate_hz": telemetry_hz, "clock_rate_hz": clock_hz}
         chor_params = {"environment": env, "planner": m.fallback_planner}  # its own deadline (10 s, as Astrobee's)
         with SimSystem(domain_id=self.domain_id, bag_root=self.bag_root, run_id=run_id,
                        planner_params={"environment": env}, choreographer_params=chor_params,
@@ -226,7 +242,8 @@ class MissionRunner:
             self.load.calibrate()
             summary = MissionSummary(m.name, str(system.bag_path))
             self._event("session_start", f"mission {m.name}", mission=m.name, environment=env,
-                        trajectories=len(m.trajectories), stack_niceness=niceness)
+                        trajectories=len(m.trajectories), stack_niceness=niceness,
+                        real_time_factor=self.real_time_factor, telemetry_rate_hz=telemetry_hz, clock_rate_hz=clock_hz)
             self.out(f"mission {m.name}: {len(m.trajectories)} trajectories in '{env}', bag {system.bag_path}")
             for label, pose in (("undock", m.undock), ("home", m.home)):
                 if label == "undock":  # Astrobee's dock action: its own straight move, exempt from zone validation
@@ -335,7 +352,9 @@ class MissionRunner:
                              time.monotonic() - t_start)
         if aborted:
             self._event("abort", reason, reason=reason, motion_response=code, **labels)
-        self._event("leg_end", message, motion_response=code, motion_goal_id=str(gid), **labels)
+        # the plan goals of this leg by id: the analysis labels their statuses by it, not by arrival time
+        self._event("leg_end", message, motion_response=code, motion_goal_id=str(gid),
+                    plan_goal_ids=values.get("plan_goal_ids", ""), **labels)
         return outcome
 
     def _inject_hazard(self, position: Sequence[float]) -> None:
@@ -372,13 +391,17 @@ def degraded_limits(slowdown: float, pushed: dict[str, Any]) -> dict[str, Any]:
 class LoadGauge:
     """The runner's own measure of the machine's load: how much longer a fixed workload (sparse LDL^T
     solves and dense products of the planner's sizes, in this process, so it feels the other nodes'
-    threads too) takes now than when the session started."""
+    threads too) takes now than when the session started.
+
+    The workload is kept small: it runs in the stack's process before every trajectory's mode and holds the
+    interpreter while it runs, so a long one starves that process's subscriptions (the recorder, the
+    runner's telemetry) for as long: its size makes one run take tens of milliseconds, not seconds."""
 
     def __init__(self, repeats: int = 3) -> None:
         import scipy.sparse as sp
 
         rng = np.random.default_rng(0)
-        n = 3000
+        n = 1500
         a = sp.random(n, n, density=2e-3, random_state=rng, format="csc")
         self.matrix = (a @ a.T + sp.identity(n) * n * 1e-3).tocsc()
         self.rhs = rng.normal(size=n)
@@ -395,13 +418,14 @@ class LoadGauge:
         return time.perf_counter() - t0
 
     def calibrate(self) -> None:
-        self.reference = float(np.median([self._once() for _ in range(self.repeats)]))
+        self.reference = min(self._once() for _ in range(self.repeats))
 
     def slowdown(self) -> float:
-        """Now over the calibration (1 without one); the faster of two runs, so a blip does not count."""
+        """Now over the calibration (1 without one); the fastest of ``repeats`` runs on both sides, so a
+        blip (another thread holding the interpreter for a moment) does not count."""
         if not self.reference:
             return 1.0
-        return min(self._once(), self._once()) / self.reference
+        return min(self._once() for _ in range(self.repeats)) / self.reference
 
 
 def give_way_to_planner(increment: int) -> int:

@@ -170,7 +170,8 @@ class SimSystem:
         self.runtime = RosRuntime(domain_id, args=args, threads=threads)
         ctx = self.runtime.context
         try:
-            self.recorder = self.runtime.add(RecorderNode(bag_root, run_id, context=ctx)) if record else None
+            self.recorder = self.runtime.add(RecorderNode(bag_root, run_id, context=ctx), own_thread=True) \
+                if record else None
             planner_kinds = {n: s.kind for n, s in PLANNER_PARAMETERS.items()}
             self.planner = None
             if with_planner and planner_process:
@@ -186,7 +187,7 @@ class SimSystem:
             chor_kinds = {n: s.kind for n, s in motion.PARAMETERS.items()}
             self.choreographer = self.runtime.add(ChoreographerNode(
                 self.simulator, context=ctx, parameter_overrides=to_parameters(choreographer_params, chor_kinds)))
-            self.client = self.runtime.add(MotionClient(context=ctx))
+            self.client = self.runtime.add(MotionClient(context=ctx), own_thread=True)
         except BaseException:
             self._stop_planner_process()
             self.runtime.close()

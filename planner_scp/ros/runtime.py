@@ -39,22 +39,41 @@ class RosRuntime:
         self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
         self.nodes: list = []
         self._thread: threading.Thread | None = None
+        self._own: list[tuple[object, object, threading.Thread]] = []  # (node, executor, thread)
         self._closed = False
 
-    def add(self, node: N) -> N:
-        """Spin ``node`` (created with ``context=self.context``) from now on; returns it."""
-        self.executor.add_node(node)
+    def add(self, node: N, own_thread: bool = False) -> N:
+        """Spin ``node`` (created with ``context=self.context``) from now on; returns it.
+
+        ``own_thread``: in a single-threaded executor of its own, in a thread of its own, for a node whose
+        callbacks must not queue behind the others' (the recorder, a client watching telemetry): the shared
+        executor rebuilds its wait set from every node's entities for each batch it dispatches, and beside
+        a simulator running faster than real time it fell seconds behind its subscriptions' queues.
+        """
         self.nodes.append(node)
+        if own_thread:
+            from rclpy.executors import SingleThreadedExecutor
+
+            executor = SingleThreadedExecutor(context=self.context)
+            executor.add_node(node)
+            thread = threading.Thread(target=self._spin, args=(executor,), name=f"ros-{node.get_name()}",
+                                      daemon=True)
+            self._own.append((node, executor, thread))
+            thread.start()
+            return node
+        self.executor.add_node(node)
         if self._thread is None:
-            self._thread = threading.Thread(target=self._spin, name="ros-executor", daemon=True)
+            self._thread = threading.Thread(target=self._spin, args=(self.executor,), name="ros-executor",
+                                            daemon=True)
             self._thread.start()
         return node
 
-    def _spin(self) -> None:
+    @staticmethod
+    def _spin(executor) -> None:
         from rclpy.executors import ExternalShutdownException
 
         try:
-            self.executor.spin()
+            executor.spin()
         except ExternalShutdownException:
             pass
 
@@ -73,12 +92,19 @@ class RosRuntime:
         # Stop dispatching first and let in-flight callbacks end: rclpy's MultiThreadedExecutor.shutdown
         # destroys its guard condition before joining its threads, so a callback still running would
         # then fail in gc.trigger() ("cannot use Destroyable ...", printed as a never-retrieved error).
+        own = {id(node) for node, _, _ in self._own}
         for node in self.nodes:
-            self.executor.remove_node(node)
+            if id(node) not in own:
+                self.executor.remove_node(node)
+        for node, executor, _ in self._own:
+            executor.remove_node(node)
         time.sleep(0.1)
         self.executor.shutdown(timeout_sec=timeout_s)
         if self._thread is not None:
             self._thread.join(timeout_s)
+        for _, executor, thread in self._own:
+            executor.shutdown(timeout_sec=timeout_s)
+            thread.join(timeout_s)
         for node in reversed(self.nodes):
             try:
                 node.destroy_node()

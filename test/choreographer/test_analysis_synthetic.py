@@ -84,7 +84,9 @@ SIM_EPOCH = 5000.0  # sim-time stamps run far from the log times (faster than re
 SPEED = 0.1
 
 
-def write_bag(path, with_truth=True):
+def write_bag(path, with_truth=True, name_plans=False, late=()):
+    """``name_plans``: each leg_end names its plan goal (``plan_goal_ids``, as the mission runner writes it);
+    ``late``: the (trajectory, mode) legs whose status the recorder takes only after their leg_end."""
     topics = {"/mission/event": "diagnostic_msgs/msg/DiagnosticStatus",
               "/mob/planner_scp/plan/status": "diagnostic_msgs/msg/DiagnosticStatus",
               "/mob/planner_scp/plan/initial_guess": "nav_msgs/msg/Path",
@@ -109,7 +111,8 @@ def write_bag(path, with_truth=True):
             goal = f"{int(t)}.000000000"
             put("/mob/planner_scp/plan/initial_guess", t + 0.5, _path(t, pts))
             put("/mob/planner_scp/plan/result", t + 0.5, _segment(t, pts, SPEED))
-            put("/mob/planner_scp/plan/status", t + 0.6, _status("planner_scp", "converged", {
+            put("/mob/planner_scp/plan/status", t + (7.5 if (traj, mode) in late else 0.6), _status(
+                "planner_scp", "converged", {
                 "goal_id": goal, "response": 1, "qp_iterations": qp, "scp_iterations": 3,
                 "cost": cost, "solve_time_s": st, "initial_guess": "nn" if mode == "warm" else "cold"}))
             start = SIM_EPOCH + 20.0 * n + 0.3  # the controller's start, sim time
@@ -136,8 +139,13 @@ def write_bag(path, with_truth=True):
                 "goal_id": motion, "response": 1, "plan_goal_id": goal,
                 "control_start_stamp": f"{int(start)}.{round((start % 1) * 1e9):09d}",
                 "control_end_stamp": f"{int(start + 4.8)}.{round(((start + 4.8) % 1) * 1e9):09d}"}))
-            put("/mission/event", t + 7, _status("mission", "leg", {"event": "leg_end", "trajectory": traj,
-                                                                   "motion_response": 1, "motion_goal_id": motion}))
+            end = {"event": "leg_end", "trajectory": traj, "motion_response": 1, "motion_goal_id": motion}
+            if name_plans:
+                end["plan_goal_ids"] = goal
+                # a status of some other goal inside this leg's window: not one of the leg's plans
+                put("/mob/planner_scp/plan/status", t + 0.65, _status("planner_scp", "stale", {
+                    "goal_id": f"{int(t)}.250000000", "response": 1, "qp_iterations": 99999}))
+            put("/mission/event", t + 7, _status("mission", "leg", end))
             t += 10
         # a planner status outside any leg (e.g. a fallback) is not labelled
         put("/mob/planner_scp/plan/status", t, _status("planner_scp", "x", {"goal_id": "1.0", "response": -6}))
@@ -205,6 +213,22 @@ def test_without_truth_the_estimate_gives_table_and_tracking(tmp_path):
     track = json.loads((tmp_path / "r_ekf" / "tracking.json").read_text())
     assert all(t["flown_source"] == "/gnc/ekf" and abs(t["position_error_max_m"] - np.linalg.norm(ESTIMATE_OFFSET))
                < 1e-3 for t in track)
+
+
+def test_statuses_go_to_the_leg_that_names_their_goal_whenever_they_arrive(tmp_path):
+    """Under load the recorder can take a plan's status after its leg has ended: the leg_end names its plan
+    goals, so the status still counts for its leg, and a status of a goal no leg names does not count for
+    the leg it arrived in. A bag without the names is labelled by arrival, and then the late status is lost."""
+    late = {("T3", "cold"), ("T2", "warm")}
+    write_bag(tmp_path / "on_time")
+    write_bag(tmp_path / "late", name_plans=True, late=late)
+    write_bag(tmp_path / "late_unnamed", late=late)
+    on_time = analyze([tmp_path / "on_time"], tmp_path / "r0")
+    named = analyze([tmp_path / "late"], tmp_path / "r1")
+    assert named["table1"] == on_time["table1"] and named["labelled_plans"] == 8
+    assert named["plans"] == on_time["plans"] + len(PLANS)  # the stale statuses are read, not labelled
+    unnamed = analyze([tmp_path / "late_unnamed"], tmp_path / "r2")
+    assert unnamed["labelled_plans"] == 6 and unnamed["table1"]["Obs_Seen|cold"]["n"] == 1
 
 
 def test_several_bags_combine(tmp_path):

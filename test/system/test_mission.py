@@ -20,24 +20,27 @@ SHORT = ROOT / "test" / "data" / "short_mission_fault.yaml"
 
 
 def _status_stats(bag: Path) -> dict[tuple[str, str], list[float]]:
-    """Independent of the analysis code: planner_scp statuses labelled by the mission legs, from rosbags."""
+    """Independent of the analysis code: planner_scp statuses labelled by the mission leg whose leg_end
+    names their goal, from rosbags; every leg that ends with a plan names one."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    out: dict[tuple[str, str], list[float]] = {}
-    label = None
+    statuses: dict[str, dict[str, str]] = {}
+    owner: dict[str, tuple[str, str]] = {}
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
         conns = [c for c in reader.connections if c.topic in ("/mission/event", "/mob/planner_scp/plan/status")]
         for conn, _, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             kv = {v.key: v.value for v in msg.values}
-            if conn.topic == "/mission/event":
-                if kv["event"] == "leg_start":
-                    label = (kv["category"], kv["mode"])
-                elif kv["event"] == "leg_end":
-                    label = None
-            elif label is not None and kv.get("response") == "1":
-                out.setdefault(label, []).append(float(kv["qp_iterations"]))
+            if conn.topic == "/mob/planner_scp/plan/status":
+                statuses[kv["goal_id"]] = kv
+            elif kv["event"] == "leg_end":
+                owner.update({gid: (kv["category"], kv["mode"]) for gid in kv["plan_goal_ids"].split()})
+    out: dict[tuple[str, str], list[float]] = {}
+    for gid, label in owner.items():
+        kv = statuses[gid]  # a named plan's status is in the bag
+        if kv.get("response") == "1":
+            out.setdefault(label, []).append(float(kv["qp_iterations"]))
     return out
 
 
@@ -98,7 +101,13 @@ def test_analysis_of_the_session_bag(flown, tmp_path):
         assert row["samples"] > 10 and 0 <= row["position_error_max_m"] <= tol, row
         reported = float(leg_motion(log, leg).values["max_error_position"])
         assert abs(row["position_error_max_m"] - reported) < 0.005, (row, reported)
-    # /clock at the rate the simulator publishes it (clock_rate_hz, 10 Hz of sim time): no tick missing
+    # nothing the simulator published was lost on the way to the bag (the mission bounds its wall rates)
+    lost = report["lost_messages"][summary.bag]
+    for topic in ("/clock", "/loc/truth/pose", "/loc/pose", "/gnc/ekf", "/gnc/ctl/command", "/mob/motion/result"):
+        assert lost[topic] == 0, (topic, lost)
+    # /clock at the rate the mission asked of the simulator (session_start's clock_rate_hz): no tick missing
+    start = next(values for _, event, values in log.events if event == "session_start")
+    clock_period = 1.0 / float(start["clock_rate_hz"])
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -106,7 +115,7 @@ def test_analysis_of_the_session_bag(flown, tmp_path):
         conns = [c for c in reader.connections if c.topic == "/clock"]
         clock = np.array([(m := reader.deserialize(raw, c.msgtype)).clock.sec + 1e-9 * m.clock.nanosec
                           for c, _, raw in reader.messages(connections=conns)])
-    assert clock.size > 100 and np.all(np.diff(clock) > 0) and np.max(np.diff(clock)) < 0.15, np.max(np.diff(clock))
+    assert clock.size > 100 and np.all(np.diff(clock) > 0) and np.max(np.diff(clock)) < 1.5 * clock_period, np.max(np.diff(clock))
     counts = report["topic_counts"]
     for topic in ("/loc/truth/pose", "/gnc/ekf", "/mob/motion/result", "/mission/event", "/rosout"):
         assert counts.get(topic, 0) > 0, topic
