@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from choreographer_sim.load_gauge import LoadGauge
 from choreographer_sim.mission_file import Mission, MissionError, Pose, load_mission
 
 #: choreographer dynamic parameters for each mission planner parameter
@@ -137,7 +138,7 @@ class MissionRunner:
         self.stack_niceness = stack_niceness
         self.bag_root = Path(bag_root)
         self.real_time_factor = real_time_factor or mission.real_time_factor
-        self.load = LoadGauge()
+        self.load: LoadGauge | None = None  # while a session runs (it has a worker process)
         self.domain_id = domain_id
         self.out = out
         self.leg_timeout_s = leg_timeout_s
@@ -226,9 +227,11 @@ class MissionRunner:
                       "initial_orientation": list(m.dock.orientation), "real_time_factor": self.real_time_factor,
                       "telemetry_rate_hz": telemetry_hz, "clock_rate_hz": clock_hz}
         chor_params = {"environment": env, "planner": m.fallback_planner}  # its own deadline (10 s, as Astrobee's)
-        with SimSystem(domain_id=self.domain_id, bag_root=self.bag_root, run_id=run_id,
-                       planner_params={"environment": env}, choreographer_params=chor_params,
-                       simulator_params=sim_params, ros_args=self.ros_args, planner_process=True) as system:
+        # the gauge's worker starts before the stack gives way, so it keeps the planner's priority
+        with LoadGauge() as self.load, SimSystem(
+                domain_id=self.domain_id, bag_root=self.bag_root, run_id=run_id, planner_params={"environment": env},
+                choreographer_params=chor_params, simulator_params=sim_params, ros_args=self.ros_args,
+                planner_process=True) as system:
             self.system = system
             from diagnostic_msgs.msg import DiagnosticStatus
 
@@ -273,7 +276,7 @@ class MissionRunner:
         aborted_any = False
         for mode in m.modes:
             pushed = self._pushed(dict(traj.overrides), m.modes[mode])
-            if m.adapt_to_load:
+            if m.adapt_to_load and self.load is not None:
                 slowdown = self.load.slowdown()
                 limits = degraded_limits(slowdown, pushed)
                 pushed.update(limits)
@@ -386,46 +389,6 @@ def degraded_limits(slowdown: float, pushed: dict[str, Any]) -> dict[str, Any]:
         if slowdown >= threshold:
             return {k: v for k, v in limits.items() if k not in pushed or pushed[k] > v}
     return {}
-
-
-class LoadGauge:
-    """The runner's own measure of the machine's load: how much longer a fixed workload (sparse LDL^T
-    solves and dense products of the planner's sizes, in this process, so it feels the other nodes'
-    threads too) takes now than when the session started.
-
-    The workload is kept small: it runs in the stack's process before every trajectory's mode and holds the
-    interpreter while it runs, so a long one starves that process's subscriptions (the recorder, the
-    runner's telemetry) for as long: its size makes one run take tens of milliseconds, not seconds."""
-
-    def __init__(self, repeats: int = 3) -> None:
-        import scipy.sparse as sp
-
-        rng = np.random.default_rng(0)
-        n = 1500
-        a = sp.random(n, n, density=2e-3, random_state=rng, format="csc")
-        self.matrix = (a @ a.T + sp.identity(n) * n * 1e-3).tocsc()
-        self.rhs = rng.normal(size=n)
-        self.repeats = repeats
-        self.reference: float | None = None
-
-    def _once(self) -> float:
-        import scipy.sparse.linalg as spla
-
-        t0 = time.perf_counter()
-        lu = spla.splu(self.matrix)
-        for _ in range(10):
-            lu.solve(self.rhs)
-        return time.perf_counter() - t0
-
-    def calibrate(self) -> None:
-        self.reference = min(self._once() for _ in range(self.repeats))
-
-    def slowdown(self) -> float:
-        """Now over the calibration (1 without one); the fastest of ``repeats`` runs on both sides, so a
-        blip (another thread holding the interpreter for a moment) does not count."""
-        if not self.reference:
-            return 1.0
-        return min(self._once() for _ in range(self.repeats)) / self.reference
 
 
 def give_way_to_planner(increment: int) -> int:

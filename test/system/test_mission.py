@@ -206,18 +206,19 @@ def test_modes_fly_in_flight_order_whatever_order_the_file_lists_them():
 
 
 def test_the_pushed_limits_fall_as_the_machine_slows_down():
-    from choreographer_sim.ros.mission import LoadGauge, degraded_limits
+    from choreographer_sim.load_gauge import LoadGauge
+    from choreographer_sim.ros.mission import degraded_limits
 
     pushed = {"plan_max_iterations": 15, "plan_osqp_max_iter": 1000}
     assert degraded_limits(1.2, pushed) == {}
     assert degraded_limits(2.5, pushed) == {"plan_max_iterations": 12}  # 1000 is no higher than the limit
     assert degraded_limits(6.0, pushed) == {"plan_max_iterations": 8, "plan_osqp_max_iter": 500}
     assert degraded_limits(6.0, {"plan_max_iterations": 5}) == {"plan_osqp_max_iter": 500}  # never raises one
-    gauge = LoadGauge(repeats=1)
-    assert gauge.slowdown() == 1.0  # not calibrated: no claim
-    gauge.calibrate()
-    gauge.reference /= 10.0  # as if the machine had been ten times faster at the start
-    assert gauge.slowdown() > 4.0
+    with LoadGauge(repeats=1) as gauge:
+        assert gauge.slowdown() == 1.0  # not calibrated: no claim
+        gauge.calibrate()
+        gauge.reference /= 10.0  # as if the machine had been ten times faster at the start
+        assert gauge.slowdown() > 4.0
 
 
 def test_unreadable_mission_and_zone_files_name_the_field(tmp_path):
