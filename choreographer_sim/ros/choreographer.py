@@ -158,8 +158,7 @@ class _Motion:
     mode: FlightMode
     received: float
     planner: str = ""
-    plan_id: GoalId | None = None
-    plan_ids: list[str] = field(default_factory=list)  # every plan goal this motion sent, in order
+    plan_ids: list[GoalId] = field(default_factory=list)  # every plan goal this motion sent, in order
     pose_deadline: float | None = None  # set while the goal waits for a fresh loc/pose (monotonic s)
     plan_phase: str = ""  # connecting | configuring | waiting
     plan_connect_deadline: float = 0.0
@@ -180,6 +179,11 @@ class _Motion:
     wait_until: float = 0.0
     last_motion_feedback: float = 0.0
     values: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def plan_id(self) -> GoalId | None:
+        """The plan goal in progress (the last one sent), None before the first."""
+        return self.plan_ids[-1] if self.plan_ids else None
 
 
 class ChoreographerNode(Node):
@@ -438,8 +442,7 @@ class ChoreographerNode(Node):
             self._finish(MotionResponse.PLAN_FAILED, reason)
             return
         m.planner = name
-        m.plan_id = self._new_plan_id()
-        m.plan_ids.append(str(m.plan_id))
+        m.plan_ids.append(self._new_plan_id())
         m.plan_phase = "connecting"
         m.plan_started = time.monotonic()
         m.plan_connect_deadline = m.plan_started + self._values["timeout_plan_connected"]
@@ -793,7 +796,7 @@ class ChoreographerNode(Node):
             m.values["control_end_stamp"] = str(_stamp_id(fb.stamp_ns))
         values = {k: v for k, v in m.values.items() if k not in ("plan_states", "plan_parameters")}
         values.update({"planner": m.planner, "plan_goal_id": str(m.plan_id) if m.plan_id else "",
-                       "plan_goal_ids": " ".join(m.plan_ids),
+                       "plan_goal_ids": " ".join(str(gid) for gid in m.plan_ids),
                        "replan_attempts": m.replans, "duration_s": time.monotonic() - m.received,
                        "flight_mode": m.mode.name})
         self._motion = None

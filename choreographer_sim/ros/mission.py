@@ -46,8 +46,6 @@ MISSION_TOPICS = ("/mission/event", "/mob/planner_scp/plan/status", "/mob/planne
                   "/mob/planner_scp/plan/initial_guess")
 STACK_NICENESS = 10  # `planner-scp mission`: the stack's process gives way to the planner's (give_way_to_planner)
 LOST_VARIANCE = 50.0  # gnc/ekf position variance of a lost estimate (the simulator reports 1e2)
-FLIGHT_TELEMETRY_HZ = 62.5  # Astrobee's loc/*, gnc/* rate (sim time)
-CLOCK_HZ = 10.0  # /clock, Hz of sim time, where the wall rate allows
 #: the most messages a second of wall time, per topic, that the mission asks of its simulator: its seven
 #: telemetry topics and /clock all reach the recorder in the stack's one Python process, which shares them
 #: with the simulator's stepping; at 62.5 Hz of sim time a 10x session offered it ~4,000 messages a second,
@@ -56,10 +54,14 @@ TELEMETRY_WALL_HZ = 50.0
 
 
 def telemetry_rates_hz(real_time_factor: float) -> tuple[float, float]:
-    """The simulator's telemetry and /clock rates (Hz of sim time) for a session at ``real_time_factor``: the
-    flight's 62.5 Hz and 10 Hz where they stay under TELEMETRY_WALL_HZ of wall time, else that / factor."""
+    """The simulator's telemetry and /clock rates (Hz of sim time) for a session at ``real_time_factor``: its
+    defaults (the flight's 62.5 Hz, and 10 Hz) where they stay under TELEMETRY_WALL_HZ of wall time, else
+    that / factor."""
+    from choreographer_sim.ros.sim_node import PARAMETER_DEFAULTS
+
     cap = TELEMETRY_WALL_HZ / real_time_factor
-    return min(FLIGHT_TELEMETRY_HZ, cap), min(CLOCK_HZ, cap)
+    return (min(float(PARAMETER_DEFAULTS["telemetry_rate_hz"]), cap),
+            min(float(PARAMETER_DEFAULTS["clock_rate_hz"]), cap))
 
 
 @dataclass

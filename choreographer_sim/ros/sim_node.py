@@ -115,6 +115,8 @@ _PARAMS: dict[str, tuple[Any, str]] = {
     "publish_clock": (True, "publish sim time on /clock"),
     "clock_rate_hz": (10.0, "/clock publication rate, Hz of sim time (each message the sim time of one step)"),
 }
+#: each parameter's default (the flight's rates among them), for callers that choose other values
+PARAMETER_DEFAULTS: dict[str, Any] = {name: default for name, (default, _) in _PARAMS.items()}
 
 
 class SimulatorNode(Node):
