@@ -172,6 +172,7 @@ class _Motion:
     segment: Segment | None = None
     control_token: int = 0
     control_start_sim: float = float("nan")
+    control_end_ns: int = 0  # sim-time stamp at which the controller ended this motion's flight (0: not yet)
     last_feedback: Any = None
     monitor: motion.ToleranceMonitor | None = None
     replans: int = 0
@@ -216,7 +217,9 @@ class ChoreographerNode(Node):
         self.planners: dict[str, PlannerClient] = {}
         self.state = MotionState.INITIALIZING
         self._motion: _Motion | None = None
-        self._pose: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._pose: tuple[np.ndarray, np.ndarray, float, int] | None = None  # p, q, received (monotonic), stamp ns
+        # sim-time stamp at which the last flight ended: a pose stamped before it was taken in flight
+        self._flown_until_ns = 0
         self._last_plan_stamp_ns = 0
 
         self._pub_result = self.create_publisher(DiagnosticStatus, "mob/motion/result", RELIABLE)
@@ -316,10 +319,11 @@ class ChoreographerNode(Node):
 
     def _on_pose(self, msg: PoseStamped) -> None:
         p, q = rc.pose_arrays(msg.pose)
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self._lock:
-            self._pose = (p, q, time.monotonic())
+            self._pose = (p, q, time.monotonic(), stamp_ns)
             m = self._motion
-            if m is not None and m.pose_deadline is not None:
+            if m is not None and m.pose_deadline is not None and stamp_ns >= self._flown_until_ns:
                 m.pose_deadline = None
                 self._begin_motion((p.copy(), q.copy()))
 
@@ -329,9 +333,12 @@ class ChoreographerNode(Node):
             return None if self._pose is None else self._pose[2]
 
     def current_pose(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The latest loc/pose (position, orientation), or None when older than ``pose_timeout``."""
+        """The latest loc/pose (position, orientation); None when it arrived over ``pose_timeout`` ago or was
+        stamped before the last flight ended (taken while the robot still moved: a plan from it would start
+        off the robot, and its first setpoints with it)."""
         with self._lock:
-            if self._pose is None or time.monotonic() - self._pose[2] > self._values["pose_timeout"]:
+            if self._pose is None or time.monotonic() - self._pose[2] > self._values["pose_timeout"] \
+                    or self._pose[3] < self._flown_until_ns:
                 return None
             return self._pose[0].copy(), self._pose[1].copy()
 
@@ -710,7 +717,7 @@ class ChoreographerNode(Node):
                 return
             err = done.errors
             if done.stamp_ns:
-                m.values["control_end_stamp"] = str(_stamp_id(done.stamp_ns))
+                m.control_end_ns = done.stamp_ns
             if err is not None:
                 m.values["final_error_position"] = err.position
                 m.values["final_error_attitude"] = err.attitude
@@ -791,9 +798,12 @@ class ChoreographerNode(Node):
         assert m is not None
         self._cancel_plan()
         fb = m.last_feedback
-        if "control_start_stamp" in m.values and "control_end_stamp" not in m.values and fb is not None \
+        if "control_start_stamp" in m.values and not m.control_end_ns and fb is not None \
                 and getattr(fb, "stamp_ns", 0):
-            m.values["control_end_stamp"] = str(_stamp_id(fb.stamp_ns))
+            m.control_end_ns = fb.stamp_ns
+        if m.control_end_ns:
+            m.values["control_end_stamp"] = str(_stamp_id(m.control_end_ns))
+            self._flown_until_ns = max(self._flown_until_ns, m.control_end_ns)
         values = {k: v for k, v in m.values.items() if k not in ("plan_states", "plan_parameters")}
         values.update({"planner": m.planner, "plan_goal_id": str(m.plan_id) if m.plan_id else "",
                        "plan_goal_ids": " ".join(str(gid) for gid in m.plan_ids),

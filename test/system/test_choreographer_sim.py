@@ -6,7 +6,8 @@ PLAN_FAILED (no hang) and cancel the planner goal; a rejected parameter push fai
 the planner's reason; validation rejects a trapezoidal segment through a keep-out (the robot does
 not move) while the SCP planner plans around it; tracking-tolerance violations end the motion or,
 with replanning, are recovered; motion-goal errors and a lost pose get their Motion codes, and a
-replan after a halt waits pose_timeout for a fresh pose before it refuses.
+replan after a halt waits pose_timeout for a fresh pose before it refuses; a move right after another
+plans from a pose taken after that flight.
 """
 
 from __future__ import annotations
@@ -39,6 +40,26 @@ FAST_SIM = {"real_time_factor": 10.0, "telemetry_rate_hz": 10.0}
 #: publishers' 200-deep histories hold 20 s of wall time for a recorder that falls behind (load, GIL)
 TELEMETRY_HZ = 2.0
 BAG_SIM = {"real_time_factor": 5.0, "telemetry_rate_hz": TELEMETRY_HZ}
+
+
+def test_a_move_right_after_another_plans_from_a_pose_taken_after_that_flight():
+    """At a low telemetry rate the latest loc/pose when a motion ends was taken before the robot reached its
+    goal (during the flight, or before it set off). The choreographer plans the next motion only from a pose stamped after the last flight
+    ended, so the next segment starts where the robot is: its tracking error stays at the controller's,
+    not the distance flown since that stale pose."""
+    # a pose every 50 s of sim time, longer than a flight: when a motion ends, the latest pose is one taken
+    # before or during it, whatever the phase
+    sparse = {"real_time_factor": 10.0, "telemetry_rate_hz": 0.02}
+    there, back = GOAL, (START, (0.0, 0.0, 0.0, 1.0))
+    with hard_timeout(120), reserve_domain_id() as lease, SimSystem(
+            domain_id=lease.domain_id, record=False, with_planner=False, simulator_params=sparse,
+            choreographer_params={"planner": "trapezoidal", "pose_timeout": 20.0}) as system:  # poses 5 s apart
+        system.wait_ready(planners=["trapezoidal"])
+        for goal in (there, back, there):
+            code, message, values = system.move([goal], timeout_s=60)  # each sent as soon as the last ended
+            assert code == MotionResponse.SUCCESS, (message, values)
+            assert float(values["max_error_position"]) < 0.005, values
+        assert np.linalg.norm(system.simulator.truth()[0:3] - np.asarray(there[0])) < 0.02
 
 
 def test_closed_loop_move_reaches_goal_and_the_bag_holds_the_run(tmp_path: Path):

@@ -70,7 +70,8 @@ def test_back_to_back_motions_see_the_newest_pose():
             code, message, _ = system.move([soak.MOTION_B if j % 2 else soak.MOTION_A], timeout_s=60)
             assert code == MotionResponse.SUCCESS, (j, message)
             done = time.monotonic()
-            wait_for(lambda done=done: (system.choreographer.pose_received_at() or 0.0) > done, 5.0,
-                     "a pose after the result")
+            # a pose received after the result, and (what current_pose asks) stamped after the flight ended
+            wait_for(lambda done=done: (system.choreographer.pose_received_at() or 0.0) > done
+                     and system.choreographer.current_pose() is not None, 5.0, "a pose after the result")
             lags.append(float(np.linalg.norm(system.choreographer.current_pose()[0] - system.simulator.truth()[0:3])))
     assert max(lags) < 0.05, lags  # the already-there tolerance (tolerance_pos)
