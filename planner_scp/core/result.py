@@ -59,6 +59,7 @@ class PlanResult:
     initial_guess: str = ""
     initial_trajectory: Trajectory | None = None
     first_qp_start: str = ""  # where ADMM began the first QP: "equality" (the guess's Newton point) or "guess"
+    restart: str = ""  # the guess a stalled plan started again from, and when (scp.gusto); "" when it did not
     limits: dict[str, float] = field(default_factory=dict)
     robot_radius: float = math.nan
     clearance: float = math.nan
@@ -98,6 +99,7 @@ class PlanResult:
             "initial_guess": self.initial_guess,
             "initial_guess_x": init.x.tolist() if init is not None else [],
             "first_qp_start": self.first_qp_start,
+            "restart": self.restart,
             "limits": self.limits,
             "robot_radius": self.robot_radius,
             "clearance": self.clearance,

@@ -315,6 +315,8 @@ class PlannerNode(Node):
             "scp_iterations": result.scp_iterations, "qp_iterations": result.qp_iterations,
             "solve_time_s": result.solve_time_s, "qp_time_s": result.qp_time_s, "cost": result.cost,
         })
+        if result.restart:
+            job.values["restart"] = result.restart
         segment = None
         if code is PlanResponse.SUCCESS and result.trajectory is not None:
             segment = Segment.from_trajectory(result.trajectory, problem.robot, settings.desired_rate)

@@ -21,7 +21,8 @@ import numpy as np
 from planner_scp.core.errors import ProblemError
 
 _RULES = ("(Algorithm 1 needs Delta_0 > 0, omega_max > omega_0 >= 1, 0 < rho_0 < rho_1 < 1, "
-          "0 < beta_fail < 1 < beta_succ, gamma_fail > 1)")
+          "0 < beta_fail < 1 < beta_succ, gamma_fail > 1; stall_restart is '', 'geometric' or 'cold', "
+          "stall_iterations >= 1)")
 
 
 def _check(part: Any, checks: Mapping[str, bool], prefix: str = "") -> None:
@@ -30,6 +31,10 @@ def _check(part: Any, checks: Mapping[str, bool], prefix: str = "") -> None:
         value = getattr(part, name)
         if not ok or (isinstance(value, float) and not math.isfinite(value)):
             raise ProblemError(prefix + name, f"invalid value {value!r} {_RULES}")
+
+
+#: the guesses a stalled plan may start again from ("" turns the restart off)
+STALL_RESTARTS = ("", "geometric", "cold")
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,8 @@ class ScpSettings:
     scale_variables: bool = True  # solve the QP in scaled, start-relative coordinates
     time_limit_s: float = 0.0  # wall-clock budget for the whole plan (0: none)
     check_feasibility: bool = True
+    stall_restart: str = "geometric"  # guess a stalled plan starts again from, once ("": never; see scp.gusto)
+    stall_iterations: int = 3  # stalled: this many iterations with the penalty raised and the violation not shrinking
 
     def __post_init__(self) -> None:
         _check(self, {
@@ -65,7 +72,8 @@ class ScpSettings:
             "constraint_tolerance": self.constraint_tolerance > 0,
             "trust_region_tolerance": 0 <= self.trust_region_tolerance < 1, "cost_tolerance": self.cost_tolerance >= 0,
             "dynamics_tolerance": self.dynamics_tolerance > 0, "convergence_tolerance": self.convergence_tolerance > 0,
-            "time_limit_s": self.time_limit_s >= 0,
+            "time_limit_s": self.time_limit_s >= 0, "stall_restart": self.stall_restart in STALL_RESTARTS,
+            "stall_iterations": self.stall_iterations >= 1,
         })
 
 
@@ -165,6 +173,10 @@ class GustoConfig:
                 if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                     raise ProblemError(name, f"expected an integer, got {value!r}")
                 value = int(value)
+            elif kind == "str":
+                value = "" if value is None else value  # an empty YAML value, as in ``--set stall_restart=``
+                if not isinstance(value, str):
+                    raise ProblemError(name, f"expected a string, got {value!r}")
             else:
                 if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
                     raise ProblemError(name, f"expected a number, got {value!r}")

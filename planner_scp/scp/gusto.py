@@ -48,6 +48,15 @@ change and OSQP keeps its iterate. The flight code started the first QP from zer
 OSQP's iterate across linearisations (``dual_warm_start``, ``dual_restart``, ``equality_start`` and
 ``newton_restart`` off).
 
+A plan whose keep-out violation stops shrinking while the penalty weight climbs (``stall_iterations``
+iterations with the violation above ``eps`` and down by less than STALL_DECREASE), or whose penalty
+weight passes ``omega_max`` with a keep-out still violated, starts once more from ``stall_restart`` (the geometric path around the
+keep-outs, by default) with the iterations and time it has left; outside the paper's algorithm. The
+linearised keep-outs push a start that crosses a box out through its nearest face; where the gap
+beyond that face is narrower than the safe distance, no penalty weight opens it, and the flight code
+failed there after omega_max. Iterations and times count both attempts; ``PlanResult.restart`` says
+when it happened.
+
 With ``lazy_trust_region`` the subproblem leaves its trust-region rows out until a solution leaves the
 trust region: a convex QP whose solution satisfies the rows it was solved without is also the solution
 with them, so the plan is the same, and ADMM's iterations are cheaper without a third of the rows; the
@@ -60,7 +69,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -82,6 +91,8 @@ from planner_scp.scp.qp.workspace import QPSolution, QPStatus
 #: times its length of the iterate before last
 TWO_CYCLE_STEP = 0.05
 TWO_CYCLE_RETURN = 0.2
+#: stalled: the keep-out violation shrank by less than this fraction over ``stall_iterations`` iterations
+STALL_DECREASE = 0.2
 
 
 def control_cost(problem: PlanProblem, u: np.ndarray) -> float:
@@ -139,6 +150,7 @@ class _LoopState:
     message: str = ""
     report: FeasibilityReport | None = None  # the check of the candidate that converged (or was last checked)
     last_report: FeasibilityReport | None = None  # a converged iterate that failed the check
+    violation_log: list[float] = field(default_factory=list)  # g_ref after each iteration (stall test)
 
 
 @dataclass
@@ -156,8 +168,9 @@ class _Candidate:
 
 
 def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
-           res: PlanResult) -> tuple[ConvexSubproblem, _LoopState]:
-    """The reference from the guess, the first subproblem and its warm start."""
+           res: PlanResult, restart: bool = False) -> tuple[ConvexSubproblem, _LoopState]:
+    """The reference from the guess, the first subproblem and its warm start (``restart``: the
+    guess a stalled plan starts again from; the result's first-QP start stays the plan's own)."""
     x_ref = guess.x.copy()
     x_ref[0] = problem.start.as_vector()
     u_ref = guess.u.copy()
@@ -166,11 +179,13 @@ def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
     qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables,
                           trust_rows=not cfg.lazy_trust_region)
     equality = cfg.equality_start and problem.num_knots <= cfg.equality_start_max_knots
-    res.first_qp_start = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
+    first_start = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
+    if not restart:
+        res.first_qp_start = first_start
     qp_time = qp.take_osqp_time()
     g_ref, _ = _keepout_violation(problem, x_ref[:, R])
     state = _LoopState(x_ref=x_ref, u_ref=u_ref, lin=lin, delta=delta, omega=omega, g_ref=g_ref,
-                       eps=(cfg.osqp_eps_abs, cfg.osqp_eps_rel), qp_time=qp_time, qp_start=res.first_qp_start,
+                       eps=(cfg.osqp_eps_abs, cfg.osqp_eps_rel), qp_time=qp_time, qp_start=first_start,
                        message=f"no convergence within {cfg.max_iterations} SCP iterations")
     return qp, state
 
@@ -218,7 +233,14 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             delta_used, omega_used = _reject(cfg, st, reason)
             _record(callback, res, it, False, reason, cand.rho, delta_used, omega_used, cand.step, cand.g_bar,
                     cand.cost, sol, st.qp_start)
-        if st.omega > cfg.penalty_max:
+        st.violation_log.append(st.g_ref)
+        blown = st.omega > cfg.penalty_max
+        if (blown or _stalled(cfg, st)) and st.g_ref > cfg.constraint_tolerance and it < cfg.max_iterations:
+            restarted = _restart(problem, cfg, st, qp, res, it)
+            if restarted is not None:
+                qp, st = restarted
+                continue
+        if blown:
             st.status, st.message = PlanStatus.FAILED, (
                 f"penalty weight omega exceeded omega_max = {cfg.penalty_max:g} after "
                 f"{it} SCP iterations (keep-out violation {st.g_ref:.3g} m)")
@@ -233,6 +255,39 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
     res.newton_steps = st.newton_steps + qp.newton_steps
     res.newton_time_s = st.newton_time_s + qp.newton_time_s
     return _finish(problem, cfg, st, res, t_start)
+
+
+def _stalled(cfg: GustoConfig, st: _LoopState) -> bool:
+    """The last ``stall_iterations`` iterations all kept a keep-out violation, with the penalty raised,
+    and the violation shrank by less than STALL_DECREASE of what it was before them: the linearisation
+    keeps pushing the path against the same face (a gap too narrow to pass, say), which more penalty
+    weight does not open."""
+    k = cfg.stall_iterations
+    log = st.violation_log
+    if len(log) <= k or st.omega <= cfg.penalty_init:
+        return False
+    recent = log[-k:]
+    return min(recent) > cfg.constraint_tolerance and log[-1] > (1.0 - STALL_DECREASE) * log[-k - 1]
+
+
+def _restart(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, qp: ConvexSubproblem, res: PlanResult,
+             it: int) -> tuple[ConvexSubproblem, _LoopState] | None:
+    """Start a stalled (or blown-up) plan once more from ``cfg.stall_restart``, keeping its iteration
+    count, clock and OSQP time; None where the restart is off, spent, the plan's own guess or unbuildable."""
+    kind = cfg.stall_restart
+    if not kind or res.restart or res.initial_guess.split(":")[-1] == kind:
+        return None
+    try:
+        guess, _ = resolve_guess(kind, problem)
+    except ProblemError:
+        return None
+    res.restart = (f"{kind} after SCP iteration {it} (keep-out violation {st.g_ref:.3g} m, "
+                   f"penalty weight {st.omega:.3g})")
+    new_qp, new_st = _start(problem, cfg, guess, res, restart=True)
+    new_st.qp_time += st.qp_time
+    new_st.newton_steps = st.newton_steps + qp.newton_steps
+    new_st.newton_time_s = st.newton_time_s + qp.newton_time_s
+    return new_qp, new_st
 
 
 def _outside_trust_region(problem: PlanProblem, st: _LoopState, sol: QPSolution, xs: np.ndarray,

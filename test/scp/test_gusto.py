@@ -2,6 +2,7 @@
 
 import itertools
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -9,6 +10,7 @@ from conftest import make_problem
 from independent_check import assert_feasible
 
 from planner_scp.core.errors import ProblemError
+from planner_scp.core.problem import Box
 from planner_scp.core.quaternion import yaw_quaternion
 from planner_scp.core.result import PlanStatus
 from planner_scp.scp.config import GustoConfig
@@ -50,11 +52,51 @@ def test_penalty_grows_while_keepout_is_violated_and_fails_past_omega_max(iss):
     # a wall across the whole module: no feasible path, so every accepted step violates the keep-out
     pb = make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85],
                       obstacles=[([10.0, -7.1, 4.1], [12.2, -6.9, 5.9])], num_knots=20)
-    res, hist = _run(pb, penalty_init=1.0, penalty_max=1e4)
+    res, hist = _run(pb, penalty_init=1.0, penalty_max=1e4, stall_restart="")  # Algorithm 1 alone
     accepted = [h for h in hist if h.accepted]
     assert all(h.constraint_violation > 5e-3 for h in accepted)
     assert [h.penalty for h in accepted] == [5.0 ** k for k in range(len(accepted))]
+    assert res.status is PlanStatus.FAILED and "omega_max" in res.message and not res.restart
+    # with the stall restart (the default): one restart from the geometric path, and still a failure
+    res, hist = _run(pb, penalty_init=1.0, penalty_max=1e4)
+    assert res.restart.startswith("geometric after SCP iteration ")
     assert res.status is PlanStatus.FAILED and "omega_max" in res.message
+    assert res.scp_iterations == len(hist)
+
+
+def _under_the_notch(iss, num_knots: int = 60):
+    """The mission's T18 leg (HOME -> beyond a 0.7 m box) with the JEM's zone keep-outs around it: the
+    straight line crosses the box and its nearest face is the top, where the gap under the keep-in
+    union's notch (a keep-out here) is narrower than the safe distance; the box's sides are open."""
+    env = replace(iss, keep_in=Box(np.array([9.94, -9.96, 3.94]), np.array([12.2959, -6.54, 6.16])))
+    notches = [([9.9, -10.0, 5.9506], [12.3359, -6.5, 6.2]), ([9.9, -9.2365, 5.918], [12.3359, -6.5, 5.9506]),
+               ([11.995, -9.2365, 3.9], [12.3359, -6.5, 5.918]), ([11.8722, -10.5727, 4.4233], [12.3539, -9.633, 5.6942])]
+    return make_problem(env, [10.9, -7.5, 4.9], [11.5, -9.0, 5.2], obstacles=[([10.85, -8.65, 4.65], [11.55, -7.95, 5.35])],
+                        num_knots=num_knots, horizon_s=39.5, robot_radius=0.26,
+                        zone_keepouts=[Box(np.array(lo), np.array(hi)) for lo, hi in notches])
+
+
+def test_a_plan_stalled_against_a_narrow_gap_restarts_from_the_geometric_path(iss):
+    problem = _under_the_notch(iss)
+    alone, hist_alone = _run(problem, max_iterations=15, stall_restart="")
+    assert alone.status is PlanStatus.FAILED and "omega_max" in alone.message  # Algorithm 1 stays stuck
+    assert all(h.constraint_violation > 0.02 for h in hist_alone[1:])
+    res, hist = _run(problem, max_iterations=15)
+    assert res.status is PlanStatus.SOLVED, res.message
+    assert res.restart.startswith("geometric after SCP iteration 4 ")  # 3 iterations after the first, not 12
+    assert res.initial_guess == "cold" and res.scp_iterations == len(hist) <= 15
+    assert res.qp_iterations == sum(h.qp_iterations for h in hist)  # both attempts count
+    assert_feasible(problem, res.trajectory)
+
+
+def test_the_stall_restart_is_a_checked_setting():
+    assert GustoConfig().with_overrides({"stall_restart": None}).stall_restart == ""  # an empty YAML value
+    with pytest.raises(ProblemError) as exc:
+        GustoConfig().with_overrides({"stall_restart": "nn"})
+    assert exc.value.field == "stall_restart"
+    with pytest.raises(ProblemError) as exc:
+        GustoConfig().with_overrides({"stall_iterations": 0})
+    assert exc.value.field == "stall_iterations"
 
 
 def test_penalty_resets_to_omega0_once_feasible(iss_obstacle):
