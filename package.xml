@@ -34,6 +34,7 @@
   <exec_depend>python3-qdldl-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
   <!-- Python: learned warm starts (pip extra "learning"), dataset generation ("dataset"), figures ("analysis") -->
   <exec_depend>python3-torch-pip</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>

@@ -41,6 +41,7 @@ setup(
         "mcap",
         "rosbags",
         "pyyaml",
+        "threadpoolctl",
     ],
     extras_require={
         # the learned initial guesses (nn, nn_set, auto's network candidate) and the training pipeline; without

@@ -296,6 +296,8 @@ class MissionRunner:
                     p = outcome.plan
                     line += (f" | plan {float(p.get('solve_time_s', 'nan')):.2f} s, {p.get('scp_iterations', '?')} SCP / "
                              f"{p.get('qp_iterations', '?')} QP it, guess {p.get('initial_guess', '?')}")
+                    if p.get("restart"):
+                        line += f", restarted from {str(p['restart']).split(' (')[0]}"
                 self.out(line)
                 if outcome.aborted:
                     aborted_any = True

@@ -53,6 +53,7 @@ class ScpSettings:
     gamma_fail: float = 5.0
     constraint_tolerance: float = 5e-3  # eps on g_bar, metres of keep-out violation (clearance is 5 cm)
     convergence_tolerance: float = 1e-3  # accepted step (scaled max-norm) that counts as converged
+    stop_at_fixed_point: bool = True  # ...or a candidate the next subproblem would return (scp.gusto)
     cost_tolerance: float = 1e-4  # ...or relative cost change between accepted iterates, with the
     dynamics_tolerance: float = 1e-3  # summed true-dynamics defect (scaled) below this
     trust_region_tolerance: float = 0.01  # relative slack of the trust-region test for inexact QP solutions
@@ -60,6 +61,7 @@ class ScpSettings:
     scale_variables: bool = True  # solve the QP in scaled, start-relative coordinates
     time_limit_s: float = 0.0  # wall-clock budget for the whole plan (0: none)
     check_feasibility: bool = True
+    blas_threads: int = 1  # BLAS threads while the plan runs (scp.threads; 0: leave BLAS's own setting)
     stall_restart: str = "geometric"  # guess a stalled plan starts again from, once ("": never; see scp.gusto)
     stall_iterations: int = 3  # stalled: this many iterations with the penalty raised and the violation not shrinking
 

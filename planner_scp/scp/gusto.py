@@ -74,7 +74,7 @@ from typing import Any
 
 import numpy as np
 
-from planner_scp.core.dynamics import Q, R, rk4_step
+from planner_scp.core.dynamics import F, M, Q, R, V, W, rk4_step
 from planner_scp.core.errors import ProblemError
 from planner_scp.core.feasibility import FeasibilityReport, check
 from planner_scp.core.problem import PlanProblem
@@ -86,11 +86,18 @@ from planner_scp.scp.linearization import Linearization, linearize
 from planner_scp.scp.qp.assembly import KEEPOUT_SCALE
 from planner_scp.scp.qp.subproblem import ConvexSubproblem
 from planner_scp.scp.qp.workspace import QPSolution, QPStatus
+from planner_scp.scp.threads import blas_threads
 
 #: a 2-cycle: an accepted step under TWO_CYCLE_STEP (scaled max-norm) that lands within TWO_CYCLE_RETURN
 #: times its length of the iterate before last
 TWO_CYCLE_STEP = 0.05
 TWO_CYCLE_RETURN = 0.2
+#: a row counts as inactive at a candidate this fraction inside its limit (norms, trust region) or this far
+#: beyond the safe distance (keep-outs, in truth and linearised)
+INACTIVE_FRACTION = 1e-3
+INACTIVE_MARGIN_M = 1e-3
+#: the state coordinates the subproblem's linearisation depends on (with the torques)
+ATTITUDE = np.r_[Q, W]
 #: stalled: the keep-out violation shrank by less than this fraction over ``stall_iterations`` iterations
 STALL_DECREASE = 0.2
 
@@ -124,7 +131,8 @@ def plan(problem: PlanProblem, config: GustoConfig | None = None, initial_guess:
         return base
     base.initial_guess = guess_kind
     base.initial_trajectory = guess
-    return _gusto(problem, cfg, guess, base, callback, should_stop, t_start)
+    with blas_threads(cfg.blas_threads):
+        return _gusto(problem, cfg, guess, base, callback, should_stop, t_start)
 
 
 @dataclass
@@ -225,7 +233,9 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
                 delta_used, omega_used, cost_change = _accept(cfg, st, cand, qp, xs)
                 _record(callback, res, it, True, "accepted", cand.rho, delta_used, omega_used, cand.step,
                         cand.g_bar, cand.cost, sol, st.qp_start)
-                if _at_optimum(cfg, cand, cost_change, xs) and _passes_check(problem, cfg, st, cand):
+                fixed = cfg.stop_at_fixed_point and _linearisation_fixed(problem, cfg, st, cand, sol, xs,
+                                                                            qp.scaling.u_scale)
+                if (fixed or _at_optimum(cfg, cand, cost_change, xs)) and _passes_check(problem, cfg, st, cand):
                     st.converged = True
                     break
         if not accepted:
@@ -385,6 +395,43 @@ def _at_optimum(cfg: GustoConfig, cand: _Candidate, cost_change: float, xs: np.n
     return cand.g_bar <= cfg.constraint_tolerance and (small or flat)
 
 
+def _linearisation_fixed(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, cand: _Candidate,
+                         sol: QPSolution, xs: np.ndarray, us: np.ndarray) -> bool:
+    """The subproblem about the accepted candidate would return the candidate: converged already.
+
+    The subproblem depends on its reference only through the attitude (``q``, ``w``) and torques
+    ``M`` (the translational dynamics are linear, their discretisation exact), the keep-outs'
+    tangent planes, the norm polytopes' tangent rows and the trust region's centre. Where the
+    candidate's ``q``, ``w`` and ``M`` equal the reference's (scaled max-norm under
+    ``convergence_tolerance``), OSQP solved the QP to its tolerance, the true dynamics hold, and the
+    trust region, every keep-out and every norm row are inactive at the candidate with a margin (in
+    this subproblem and in the next, so their multipliers are zero in both), the candidate satisfies
+    the next subproblem's KKT conditions, and that subproblem is convex: the next iteration would
+    only confirm it. A converged plan stops one iteration early; a TransOnly move converges in one.
+    """
+    lin = st.lin
+    if sol.status is not QPStatus.SOLVED or cand.psi is None or cand.step > (1.0 - INACTIVE_FRACTION) * st.delta:
+        return False
+    att = max(float(np.max(np.abs((cand.x[:, ATTITUDE] - lin.x_ref[:, ATTITUDE]) / xs[ATTITUDE]))),
+              float(np.max(np.abs((cand.u[:, M] - lin.u_ref[:, M]) / us[M]))))
+    if att > cfg.convergence_tolerance:
+        return False
+    if float(np.sum(np.linalg.norm((cand.psi - cand.x[1:]) / xs, axis=1))) > cfg.dynamics_tolerance:
+        return False
+    lim = problem.limits
+    for values, limit in ((cand.x[1:, V], lim.v_max), (cand.x[1:, W], lim.w_max), (cand.u[:, F], lim.f_max),
+                          (cand.u[:, M], lim.m_max)):
+        if float(np.max(np.linalg.norm(values, axis=1))) > (1.0 - INACTIVE_FRACTION) * limit:
+            return False
+    if problem.keep_outs:
+        r = cand.x[1:, R]
+        sd_true = np.stack([box.signed_distance(r)[0] for box in problem.keep_outs], axis=1)
+        sd_lin = lin.sd + np.einsum("koi,ki->ko", lin.sd_grad, r - lin.x_ref[1:, R])
+        if float(min(sd_true.min(), sd_lin.min())) < problem.safe_distance + INACTIVE_MARGIN_M:
+            return False
+    return True
+
+
 def _passes_check(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, cand: _Candidate) -> bool:
     """The independent feasibility check of a converged candidate (kept in the state either way)."""
     st.report = (check(problem, Trajectory(t=problem.times, x=unit_quaternions(cand.x), u=cand.u))
@@ -407,6 +454,8 @@ def _finish(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, res: PlanRes
         message += " (no subproblem solution was accepted; the trajectory is the initial guess)"
     elif st.last_report is not None and status is PlanStatus.MAX_ITERATIONS:
         message += f"; the converged iterate {st.last_report.summary()}"
+    if res.restart:
+        message += f"; restarted from {res.restart}"
     if cfg.check_feasibility:
         report = st.report
         if report is None or not st.converged:

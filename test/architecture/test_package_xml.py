@@ -16,6 +16,7 @@ LOCAL = {"planner_scp", "choreographer_sim"}
 #: import name -> rosdep key (ROS packages are their own key)
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml", "osqp": "python3-osqp-pip", "qdldl": "python3-qdldl-pip",
                "mcap": "python3-mcap-pip", "rosbags": "python3-rosbags-pip", "torch": "python3-torch-pip",
+               "threadpoolctl": "python3-threadpoolctl",
                "tqdm": "python3-tqdm", "joblib": "python3-joblib", "dask": "python3-dask-pip",
                "matplotlib": "python3-matplotlib", "pytest": "python3-pytest", "hypothesis": "python3-hypothesis"}
 

@@ -40,6 +40,23 @@ def test_accuracy_rejection_shrinks_trust_region(iss_rotation):
     assert res.status is PlanStatus.MAX_ITERATIONS and "no subproblem solution was accepted" in res.message
 
 
+@pytest.mark.parametrize("name", ["iss_translation", "iss_rotation", "iss_obstacle"])
+def test_a_plan_stops_where_the_next_subproblem_would_return_its_iterate(name, request):
+    """The fixed-point test only drops the iteration that would confirm the plan: the same trajectory,
+    one SCP iteration fewer at most; a convex move (translation, no keep-out) converges in one."""
+    problem = request.getfixturevalue(name)
+    res, hist = _run(problem)
+    full, _ = _run(problem, stop_at_fixed_point=False)
+    assert res.solved and full.solved, (res.message, full.message)
+    assert full.scp_iterations - 1 <= res.scp_iterations <= full.scp_iterations
+    assert res.scp_iterations == len(hist) and res.qp_iterations == sum(h.qp_iterations for h in hist)
+    assert res.cost == pytest.approx(full.cost, rel=1e-4)
+    assert np.max(np.abs(res.trajectory.x[:, :3] - full.trajectory.x[:, :3])) < 1e-3
+    assert_feasible(problem, res.trajectory)
+    if name == "iss_translation":
+        assert (res.scp_iterations, full.scp_iterations) == (1, 2)
+
+
 def test_trust_region_rejection_raises_penalty_and_fails_past_omega_max(iss_rotation):
     res, hist = _run(iss_rotation, trust_region_init=1e-4, penalty_init=1.0, gamma_fail=10.0, penalty_max=1e3)
     assert hist[0].reason == "trust_region" and hist[0].step > 1e-4
@@ -242,3 +259,19 @@ def test_stored_solution_regression():
     assert float(np.max(gap)) < 0.05, float(np.max(gap))
     mid = res.trajectory.x[25, :3]
     assert np.linalg.norm(mid[[0, 2]] - np.array([10.9, 4.85])) > 0.3  # it went around the box
+
+
+def test_a_plan_runs_with_one_blas_thread_and_restores_the_setting(iss_translation):
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def blas() -> set[int]:
+        return {lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        seen: list[set[int]] = []
+        assert plan(iss_translation, callback=lambda rec: seen.append(blas())).solved
+        assert seen and all(s == {1} for s in seen)
+        assert blas() == {2}  # restored after the plan
+        seen.clear()
+        plan(iss_translation, GustoConfig(blas_threads=0), callback=lambda rec: seen.append(blas()))
+        assert seen and all(s == {2} for s in seen)  # 0: left as it is
