@@ -595,7 +595,7 @@ class ChoreographerNode(Node):
             except ValueError:
                 code = int(PlanResponse.NO_PATH_EXISTS)
             for key in ("scp_iterations", "qp_iterations", "solve_time_s", "initial_guess", "cost", "num_knots",
-                        "horizon_s", "keep_out_zones"):
+                        "horizon_s", "keep_out_zones", "restart"):
                 if key in values:
                     m.values[f"plan_{key}"] = values[key]
             m.values["plan_response"] = code
