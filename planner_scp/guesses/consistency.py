@@ -7,7 +7,8 @@ point that violates its own dynamics rows; the multiplier estimate of such a poi
 primal. :func:`make_consistent` moves the guess as little as possible (least squares in the QP's
 scaled units) onto the set where the RK4 map holds exactly, the start state is the problem's, the
 terminal position lies in the goal polytope, the terminal attitude in the QP's attitude box and the
-terminal velocity and rate are zero (a planar robot keeps its plane): a few Gauss-Newton steps of an
+terminal velocity and rate are zero (a planar robot keeps its plane; a move from rest to rest at one
+attitude holds it, :func:`holds_attitude`): a few Gauss-Newton steps of an
 equality-constrained least-squares problem, each one sparse quasi-definite KKT solve
 (:mod:`planner_scp.core.kkt`). A guess that is already
 consistent (a converged solution) comes back unchanged up to rounding; an imperfect one keeps its
@@ -22,7 +23,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
-from planner_scp.core.dynamics import AD_PATTERN, BD_PATTERN, NU, NX, Q, R, discretize, rk4_step
+from planner_scp.core.dynamics import AD_PATTERN, BD_PATTERN, NU, NX, M, Q, R, W, discretize, rk4_step
 from planner_scp.core.kkt import factorise, kkt_matrix
 from planner_scp.core.polytopes import BALL_DIRECTIONS, BALL_INSCRIBED
 from planner_scp.core.problem import PlanProblem
@@ -37,6 +38,8 @@ REGULARISATION = 1e-10
 #: components a planar robot keeps at its plane's values, and the controls it does not have
 PLANAR_STATES = (2, 5, 6, 7, 10, 11)
 PLANAR_CONTROLS = (2, 3, 4)
+#: start and goal attitudes whose quaternions' |dot| is within this of 1 are one attitude (~1e-6 rad)
+SAME_ATTITUDE = 1e-13
 #: terminal rows held exactly: position, velocity, rate
 _TERMINAL = np.r_[0:6, 10:13]
 
@@ -65,6 +68,18 @@ def goal_attitude_error(problem: PlanProblem, q_end: np.ndarray) -> np.ndarray:
     bound = np.sin(problem.goal_attitude_tolerance / 2) / np.sqrt(3.0)
     worst = float(np.max(np.abs(vec)))
     return vec if worst <= bound else vec * (0.999 * bound / worst)
+
+
+def holds_attitude(problem: PlanProblem) -> bool:
+    """The plan's optimal attitude is the start's, held at rest: start and goal attitude are one and the
+    start's rate is zero. The attitude part of the problem is its own (Euler's equations and the
+    kinematics do not see the translation, the robot is a sphere to the keep-outs, the cost and the
+    limits split into force and torque terms), so from rest to rest at one attitude no torque is the
+    optimum; a guess's attitude motion there is noise (a network's small predicted rotation costs the
+    solver an SCP iteration to remove)."""
+    start = problem.start
+    same = abs(float(np.dot(start.orientation, problem.goal.orientation))) >= 1.0 - SAME_ATTITUDE
+    return same and not np.any(start.angular_velocity)
 
 
 def make_consistent(problem: PlanProblem, guess: Trajectory, iterations: int = ITERATIONS) -> Trajectory:
@@ -102,6 +117,8 @@ def _prepared(problem: PlanProblem, guess: Trajectory) -> tuple[np.ndarray, np.n
     x[:, Q] = normalize(x[:, Q])
     flips = np.cumprod(np.where(np.sum(x[1:, Q] * x[:-1, Q], axis=1) < 0, -1.0, 1.0))
     x[1:, Q] *= flips[:, None]
+    if holds_attitude(problem):
+        x[1:, Q], x[1:, W], u[:, M] = x[0, Q], 0.0, 0.0
     env = problem.environment
     if env.planar:
         fixed = np.zeros(NX)

@@ -39,6 +39,23 @@ def test_a_perturbed_solution_is_made_to_agree_with_the_dynamics_near_where_it_w
     assert np.max(np.abs(fixed.x[:, 0:3] - solved.x[:, 0:3])) <= 0.05  # near the path it was given
 
 
+def test_a_move_at_one_attitude_holds_it_whatever_rotation_the_guess_predicts(iss_translation, iss_rotation):
+    solved = plan(iss_translation).trajectory
+    rng = np.random.default_rng(2)
+    wiggle = solved.x.copy()
+    wiggle[1:-1, Q] += rng.normal(scale=0.02, size=wiggle[1:-1, Q].shape)  # a network's small predicted rotation
+    wiggle[1:-1, 10:13] += rng.normal(scale=0.01, size=wiggle[1:-1, 10:13].shape)
+    guess = Trajectory(t=solved.t, x=wiggle, u=solved.u + np.r_[0, 0, 0, 1e-3, 1e-3, 1e-3])
+    fixed = make_consistent(iss_translation, guess)
+    assert np.allclose(fixed.x[:, Q], iss_translation.start.orientation, atol=1e-12)
+    assert np.allclose(fixed.x[:, 10:13], 0.0, atol=1e-12) and np.allclose(fixed.u[:, 3:6], 0.0, atol=1e-12)
+    res = plan(iss_translation, initial_guess=guess)
+    assert res.solved and res.scp_iterations == 1, res.message  # the fixed point at once
+    # a move that rotates keeps the guess's rotation
+    rot = plan(iss_rotation).trajectory
+    assert np.max(np.abs(make_consistent(iss_rotation, rot).x[:, Q] - rot.x[:, Q])) < 1e-6
+
+
 def test_a_consistent_guess_comes_back_unchanged(iss_rotation):
     """A converged plan obeys the dynamics to the solver's tolerance: the guess path leaves it where it is."""
     solved = plan(iss_rotation).trajectory
