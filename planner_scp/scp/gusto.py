@@ -171,14 +171,13 @@ class _Candidate:
     cost: float
     g_bar: float
     violations: np.ndarray  # (N, n_obs) true keep-out violations of knots 1..N
+    sd: np.ndarray  # (N, n_obs) their true signed distances
     rho: float = math.nan
     psi: np.ndarray | None = None  # the true discrete map at the candidate (when rho was computed)
 
 
-def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
-           res: PlanResult, restart: bool = False) -> tuple[ConvexSubproblem, _LoopState]:
-    """The reference from the guess, the first subproblem and its warm start (``restart``: the
-    guess a stalled plan starts again from; the result's first-QP start stays the plan's own)."""
+def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory) -> tuple[ConvexSubproblem, _LoopState]:
+    """The reference from the guess, the first subproblem and its warm start (the state's ``qp_start``)."""
     x_ref = guess.x.copy()
     x_ref[0] = problem.start.as_vector()
     u_ref = guess.u.copy()
@@ -188,10 +187,8 @@ def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
                           trust_rows=not cfg.lazy_trust_region)
     equality = cfg.equality_start and problem.num_knots <= cfg.equality_start_max_knots
     first_start = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
-    if not restart:
-        res.first_qp_start = first_start
     qp_time = qp.take_osqp_time()
-    g_ref, _ = _keepout_violation(problem, x_ref[:, R])
+    g_ref = _keepout_violation(problem, _signed_distances(problem, x_ref[:, R]))[0]
     state = _LoopState(x_ref=x_ref, u_ref=u_ref, lin=lin, delta=delta, omega=omega, g_ref=g_ref,
                        eps=(cfg.osqp_eps_abs, cfg.osqp_eps_rel), qp_time=qp_time, qp_start=first_start,
                        message=f"no convergence within {cfg.max_iterations} SCP iterations")
@@ -200,7 +197,8 @@ def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
 
 def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanResult,
            callback, should_stop, t_start: float) -> PlanResult:
-    qp, st = _start(problem, cfg, guess, res)
+    qp, st = _start(problem, cfg, guess)
+    res.first_qp_start = st.qp_start
     xs = qp.scaling.x_scale
     for it in range(1, cfg.max_iterations + 1):
         if _interrupted(cfg, st, should_stop, t_start, it):
@@ -293,7 +291,7 @@ def _restart(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, qp: ConvexS
         return None
     res.restart = (f"{kind} after SCP iteration {it} (keep-out violation {st.g_ref:.3g} m, "
                    f"penalty weight {st.omega:.3g})")
-    new_qp, new_st = _start(problem, cfg, guess, res, restart=True)
+    new_qp, new_st = _start(problem, cfg, guess)
     new_st.qp_time += st.qp_time
     new_st.newton_steps = st.newton_steps + qp.newton_steps
     new_st.newton_time_s = st.newton_time_s + qp.newton_time_s
@@ -350,8 +348,9 @@ def _candidate(problem: PlanProblem, st: _LoopState, sol: QPSolution, xs: np.nda
     x[0] = problem.start.as_vector()
     step = float(np.max(np.abs((x - st.x_ref) / xs)))
     cost = control_cost(problem, u)
-    g_bar, viol = _keepout_violation(problem, x[1:, R])
-    return _Candidate(x=x, u=u, step=step, cost=cost, g_bar=g_bar, violations=viol)
+    sd = _signed_distances(problem, x[1:, R])
+    g_bar, viol = _keepout_violation(problem, sd)
+    return _Candidate(x=x, u=u, step=step, cost=cost, g_bar=g_bar, violations=viol, sd=sd)
 
 
 def _accept(cfg: GustoConfig, st: _LoopState, cand: _Candidate, qp: ConvexSubproblem,
@@ -424,10 +423,8 @@ def _linearisation_fixed(problem: PlanProblem, cfg: GustoConfig, st: _LoopState,
         if float(np.max(np.linalg.norm(values, axis=1))) > (1.0 - INACTIVE_FRACTION) * limit:
             return False
     if problem.keep_outs:
-        r = cand.x[1:, R]
-        sd_true = np.stack([box.signed_distance(r)[0] for box in problem.keep_outs], axis=1)
-        sd_lin = lin.sd + np.einsum("koi,ki->ko", lin.sd_grad, r - lin.x_ref[1:, R])
-        if float(min(sd_true.min(), sd_lin.min())) < problem.safe_distance + INACTIVE_MARGIN_M:
+        sd_lin = _linearised_sd(lin, cand.x)
+        if float(min(cand.sd.min(), sd_lin.min())) < problem.safe_distance + INACTIVE_MARGIN_M:
             return False
     return True
 
@@ -467,13 +464,26 @@ def _finish(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, res: PlanRes
     return res
 
 
-def _keepout_violation(problem: PlanProblem, r: np.ndarray) -> tuple[float, np.ndarray]:
-    """(g_bar = max violation, violations (K, n_obs)) of the true keep-out constraints."""
+def _signed_distances(problem: PlanProblem, r: np.ndarray) -> np.ndarray:
+    """(K, n_obs) true signed distances of positions ``r`` to the keep-outs."""
     if not problem.keep_outs:
-        return 0.0, np.zeros((r.shape[0], 0))
-    v = np.stack([problem.safe_distance - box.signed_distance(r)[0] for box in problem.keep_outs], axis=1)
-    v = np.maximum(v, 0.0)
+        return np.zeros((r.shape[0], 0))
+    return np.stack([box.signed_distance(r)[0] for box in problem.keep_outs], axis=1)
+
+
+def _keepout_violation(problem: PlanProblem, sd: np.ndarray) -> tuple[float, np.ndarray]:
+    """(g_bar = max violation, violations (K, n_obs)) of the true keep-out constraints, from their signed
+    distances ``sd``."""
+    if not problem.keep_outs:
+        return 0.0, sd
+    v = np.maximum(problem.safe_distance - sd, 0.0)
     return float(v.max()), v
+
+
+def _linearised_sd(lin: Linearization, x: np.ndarray) -> np.ndarray:
+    """(N, n_obs) the keep-outs' signed distances at the positions of ``x``'s knots 1..N, linearised about
+    the reference."""
+    return lin.sd + np.einsum("koi,ki->ko", lin.sd_grad, x[1:, R] - lin.x_ref[1:, R])
 
 
 def _is_two_cycle(x: np.ndarray, x_before: np.ndarray, xs: np.ndarray, step: float) -> bool:
@@ -512,7 +522,7 @@ def _accuracy_ratio(problem: PlanProblem, lin: Linearization, x: np.ndarray, u: 
     increment = float(np.sum(np.linalg.norm(first_order / xs, axis=1)))
     pen_true = pen_lin = 0.0
     if problem.keep_outs:
-        sd_lin = lin.sd + np.einsum("koi,ki->ko", lin.sd_grad, x[1:, R] - lin.x_ref[1:, R])
+        sd_lin = _linearised_sd(lin, x)
         pen_lin = float(np.sum(np.maximum(problem.safe_distance - sd_lin, 0.0))) / KEEPOUT_SCALE
         pen_true = float(np.sum(viol_true)) / KEEPOUT_SCALE
     num = defect + omega * max(pen_true - pen_lin, 0.0)
