@@ -6,8 +6,12 @@ distances, and any one of those planes is a valid (conservative) linearisation, 
 face plane under-estimates the signed distance of a convex set. Picking each knot's nearest
 face makes a straight initial guess through a thin wall push half its knots one way and half
 the other, and GuSTO stalls; so for the knots inside a box we pick *one* face for all of
-them: not the faces where the reference path enters and leaves the box, and among the rest
-the one needing the smallest total push. This is the "consistent exit face" rule.
+them: not the faces where the reference path enters and leaves the box, nor a face with no room
+beyond its clearance plane, and among the rest the one needing the smallest push. A face has no
+room where the keep-in ends, or another keep-out begins, before a path round it could keep its
+distance: the QP cannot meet that plane without slack, and the exact penalty then presses the plan
+against the wall while omega grows. Near-ties in the push (a path through a box's centre needs the
+same push to every side) go to the face with more room. This is the "consistent exit face" rule.
 """
 
 from __future__ import annotations
@@ -45,6 +49,32 @@ def _crossing_faces(box: Box, a: np.ndarray, b: np.ndarray) -> set[int]:
     return faces
 
 
+#: faces whose mean push per knot is within this of the least tie, and the one with more room wins, m
+#: (a path through a box's centre needs the same push to every side)
+PUSH_TIE_M = 0.005
+
+
+def _room(problem: PlanProblem, box: Box) -> np.ndarray:
+    """Room beyond each face's clearance plane (``safe_distance`` out from the face) (6,): up to the
+    position bounds, or to the clearance plane of another keep-out beyond that face and across the
+    box's footprint. Negative where a path round that face cannot keep its distances."""
+    lo, hi = problem.position_bounds
+    d = problem.safe_distance
+    ceiling_lo, ceiling_hi = lo.copy(), hi.copy()
+    for other in problem.keep_outs:
+        if other is box:
+            continue
+        across = (other.lo < box.hi + d) & (other.hi > box.lo - d)  # overlaps the footprint, per axis
+        for i in range(3):
+            if not np.delete(across, i).all():
+                continue
+            if other.hi[i] > box.hi[i]:
+                ceiling_hi[i] = min(ceiling_hi[i], other.lo[i] - d)
+            if other.lo[i] < box.lo[i]:
+                ceiling_lo[i] = max(ceiling_lo[i], other.hi[i] + d)
+    return np.concatenate([(box.lo - d) - ceiling_lo, ceiling_hi - (box.hi + d)])
+
+
 def linearize_keepouts(problem: PlanProblem, r_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance values and gradients at ``r_ref`` (K,3) for every keep-out box: (K,n), (K,n,3)."""
     K, n = r_ref.shape[0], len(problem.keep_outs)
@@ -67,7 +97,11 @@ def linearize_keepouts(problem: PlanProblem, r_ref: np.ndarray) -> tuple[np.ndar
         candidates = [f for f in range(6) if f not in excluded]
         if not candidates:
             continue
-        face = min(candidates, key=lambda f: push[f])
+        room = _room(problem, box)
+        candidates = [f for f in candidates if room[f] >= 0.0] or candidates
+        mean_push = push / inside.size
+        least = min(mean_push[f] for f in candidates)
+        face = max((f for f in candidates if mean_push[f] <= least + PUSH_TIE_M), key=lambda f: room[f])
         sd[inside, j] = planes[:, face]
         grad[inside, j] = _NORMALS[face]
     return sd, grad

@@ -26,6 +26,9 @@ MIN_KNOTS = 4
 MAX_KNOTS = 2000
 #: Most keep-out boxes one problem may carry.
 MAX_OBSTACLES = 64
+#: distance kept from the keep-in walls beyond the robot radius (relaxed where the start or goal is
+#: closer): a plan that touches the wall exactly fails a validator that resamples it (choreographer)
+KEEPIN_MARGIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -223,6 +226,15 @@ class PlanProblem:
     def safe_distance(self) -> float:
         """Minimum signed distance from the robot centre to a keep-out box (radius + clearance)."""
         return self.robot_radius + self.clearance
+
+    @property
+    def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box the robot centre stays in: the keep-in shrunk by the radius and KEEPIN_MARGIN,
+        widened where the start or goal lies closer to a wall (lo, hi; each (3,))."""
+        keep = self.environment.keep_in
+        ends = np.stack([self.start.position, self.goal.position])
+        return (np.minimum(keep.lo + self.robot_radius + KEEPIN_MARGIN, ends.min(axis=0)),
+                np.maximum(keep.hi - self.robot_radius - KEEPIN_MARGIN, ends.max(axis=0)))
 
     @staticmethod
     def create(environment: Environment, start: State, goal: State, obstacles: Sequence[Box] = (),

@@ -13,6 +13,7 @@ from planner_scp.core.errors import ProblemError
 from planner_scp.core.problem import Box
 from planner_scp.core.quaternion import yaw_quaternion
 from planner_scp.core.result import PlanStatus
+from planner_scp.guesses.geometric import timed_trajectory
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
 
@@ -83,8 +84,8 @@ def test_penalty_grows_while_keepout_is_violated_and_fails_past_omega_max(iss):
 
 def _under_the_notch(iss, num_knots: int = 60):
     """The mission's T18 leg (HOME -> beyond a 0.7 m box) with the JEM's zone keep-outs around it: the
-    straight line crosses the box and its nearest face is the top, where the gap under the keep-in
-    union's notch (a keep-out here) is narrower than the safe distance; the box's sides are open."""
+    box's top faces the keep-in union's notch (a keep-out here) across a gap narrower than twice the
+    safe distance; the box's sides are open."""
     env = replace(iss, keep_in=Box(np.array([9.94, -9.96, 3.94]), np.array([12.2959, -6.54, 6.16])))
     notches = [([9.9, -10.0, 5.9506], [12.3359, -6.5, 6.2]), ([9.9, -9.2365, 5.918], [12.3359, -6.5, 5.9506]),
                ([11.995, -9.2365, 3.9], [12.3359, -6.5, 5.918]), ([11.8722, -10.5727, 4.4233], [12.3539, -9.633, 5.6942])]
@@ -93,17 +94,39 @@ def _under_the_notch(iss, num_knots: int = 60):
                         zone_keepouts=[Box(np.array(lo), np.array(hi)) for lo, hi in notches])
 
 
+def _over_the_top(problem):
+    """A guess over the box's top, into the gap under the notch (as the network's detour did on T18)."""
+    top = 5.66
+    points = np.array([problem.start.position, [11.2, -7.75, top], [11.2, -8.85, top], problem.goal.position])
+    return timed_trajectory(problem, points)
+
+
 def test_a_plan_stalled_against_a_narrow_gap_restarts_from_the_geometric_path(iss):
     problem = _under_the_notch(iss)
-    alone, hist_alone = _run(problem, max_iterations=15, stall_restart="")
+    guess = _over_the_top(problem)
+    alone = plan(problem, GustoConfig().with_overrides({"max_iterations": 15, "stall_restart": ""}),
+                 initial_guess=guess)
     assert alone.status is PlanStatus.FAILED and "omega_max" in alone.message  # Algorithm 1 stays stuck
-    assert all(h.constraint_violation > 0.02 for h in hist_alone[1:])
-    res, hist = _run(problem, max_iterations=15)
+    history = []
+    res = plan(problem, GustoConfig().with_overrides({"max_iterations": 15}), initial_guess=guess,
+               callback=history.append)
     assert res.status is PlanStatus.SOLVED, res.message
     assert res.restart.startswith("geometric after SCP iteration 4 ")  # 3 iterations after the first, not 12
-    assert res.initial_guess == "cold" and res.scp_iterations == len(hist) <= 15
-    assert res.qp_iterations == sum(h.qp_iterations for h in hist)  # both attempts count
+    assert res.scp_iterations == len(history) <= 15
+    assert res.qp_iterations == sum(h.qp_iterations for h in history)  # both attempts count
     assert_feasible(problem, res.trajectory)
+
+
+def test_the_straight_line_goes_round_the_side_with_room(iss):
+    """The cold start crosses the box; the face rule sends it round a side, not over the top into the
+    gap under the notch (where it used to stall until the restart): no restart, feasible."""
+    problem = _under_the_notch(iss)
+    res, hist = _run(problem, max_iterations=15)
+    assert res.status is PlanStatus.SOLVED and not res.restart, res.message
+    assert all(h.penalty == hist[0].penalty for h in hist)  # never pressed against a keep-out
+    assert_feasible(problem, res.trajectory)
+    top = problem.obstacles[0].hi[2] + problem.safe_distance
+    assert np.all(res.trajectory.x[:, 2] < top)
 
 
 def test_the_stall_restart_is_a_checked_setting():

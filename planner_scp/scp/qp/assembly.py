@@ -44,9 +44,6 @@ from planner_scp.scp.qp.layout import (
 )
 
 INF = 1e30
-#: distance kept from the keep-in walls beyond the robot radius (relaxed where the start or goal is
-#: closer): a plan that touches the wall exactly fails a validator that resamples it (choreographer)
-KEEPIN_MARGIN = 0.01
 #: unit of the keep-out slack: the penalty is omega per KEEPOUT_SCALE metres of violation per knot,
 #: so that omega_0 already makes the exact penalty exact for clearances of centimetres
 KEEPOUT_SCALE = 0.1
@@ -121,10 +118,7 @@ def constant_values(problem: PlanProblem, layout: QPLayout, sc: Scaling) -> QPVa
     # active set that ADMM and the Newton start both struggle with).
     xlo = np.full((N + 1, NX), -np.inf)
     xhi = np.full((N + 1, NX), np.inf)
-    keep = env.keep_in
-    ends = np.stack([pb.start.position, pb.goal.position])
-    xlo[1:, R] = np.minimum(keep.lo + pb.robot_radius + KEEPIN_MARGIN, ends.min(axis=0))
-    xhi[1:, R] = np.maximum(keep.hi - pb.robot_radius - KEEPIN_MARGIN, ends.max(axis=0))
+    xlo[1:, R], xhi[1:, R] = pb.position_bounds
     xlo[N, V], xhi[N, V] = 0.0, 0.0
     xlo[N, W], xhi[N, W] = 0.0, 0.0
     ulo = np.full((N, 6), -np.inf)
