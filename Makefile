@@ -16,7 +16,7 @@ COLCON_STAMP := $(COLCON_VENV)/.installed
 $(STAMP): setup.py package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[ros,learning,dataset,analysis,test,peer]"
+	$(PY) -m pip install -q -e ".[ros,learning,dataset,analysis,test,peer,ipm]"
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -52,6 +52,7 @@ setup(
             "ros-nav-msgs", "ros-trajectory-msgs", "ros-visualization-msgs", "ros-diagnostic-msgs",
         ],
         "peer": ["casadi>=3.6"],
+        "ipm": ["clarabel"],
         "dataset": ["tqdm", "joblib", "dask[distributed]"],
         "analysis": ["matplotlib"],
         "test": ["pytest", "hypothesis", "ruff"],

@@ -5,7 +5,9 @@ Problems: the ten files of ``bench/problems/flight_grid/`` (ISS and granite; tra
 180 deg, one or two boxes; ``time_step_s: 0.05``, N = 310-1260), look-alikes of issue 21's unseen set.
 Per problem, one after the other in one process (the first plan of the process is a warm-up, not timed):
 
-* GuSTO with the default ``GustoConfig`` from ``cold`` (the flight's start), ``auto`` and ``nn``; *solved*
+* GuSTO with the default ``GustoConfig`` from ``cold`` (the flight's start), ``auto`` and ``nn``, and
+  ``cold_clarabel``: cold with the interior-point fallback (``osqp_fallback: clarabel`` after
+  ``osqp_max_iter: 250`` ADMM iterations, ``planner_scp.scp.qp.interior_point``); *solved*
   means status ``solved`` AND the independent ``planner_scp.core.feasibility.check`` of the trajectory
   passes; plan time is the result's ``solve_time_s`` (what the choreographer's 10 s deadline bounds);
 * IPOPT (``bench/ipopt_peer.py``, same discretisation, cold guess): status, cost, the solver call's wall time.
@@ -48,7 +50,10 @@ from planner_scp.scp.gusto import plan
 
 PROBLEMS = HERE / "problems" / "flight_grid"
 OUT = HERE / "results" / "flight_grid.json"
-STARTS = ("cold", "auto", "nn")
+#: row -> (initial guess, solver settings over the defaults)
+ROWS = {"cold": ("cold", {}), "auto": ("auto", {}), "nn": ("nn", {}),
+        "cold_clarabel": ("cold", {"osqp_fallback": "clarabel", "osqp_max_iter": 250})}
+STARTS = tuple(ROWS)
 DEADLINE_S = 10.0
 IPOPT_RATIO_BAR = 0.15
 
@@ -60,7 +65,8 @@ def gusto_row(problem, start: str, config: GustoConfig) -> dict:
             "plan_time_s": res.solve_time_s, "osqp_time_s": res.qp_time_s, "scp_iterations": res.scp_iterations,
             "qp_iterations": res.qp_iterations, "newton_steps": res.newton_steps,
             "cost": float(res.cost), "initial_guess": res.initial_guess,
-            "qp_iterations_per_scp": [h.qp_iterations for h in res.history]}
+            "qp_iterations_per_scp": [h.qp_iterations for h in res.history],
+            "fallback_solves": sum(h.qp_solver != "osqp" for h in res.history)}
 
 
 def ipopt_row(problem) -> dict:
@@ -83,10 +89,12 @@ def summary(rows: list[dict]) -> dict:
                       "over_deadline": sum(t > DEADLINE_S for t in times),
                       "mean_qp_iterations": float(np.mean([g["qp_iterations"] for g in runs])) if runs else float("nan"),
                       "mean_scp_iterations": float(np.mean([g["scp_iterations"] for g in runs])) if runs else float("nan")}
-    paired = [r["cold"]["plan_time_s"] / r["ipopt"]["wall_time_s"] for r in rows
-              if r.get("ipopt", {}).get("solved") and r["cold"]["solved"]]
-    out["cold_over_ipopt"] = {"pairs": len(paired), "median": float(np.median(paired)) if paired else float("nan"),
-                              "bar": IPOPT_RATIO_BAR}
+    for name in ("cold", "cold_clarabel"):
+        ratios = [r[name]["plan_time_s"] / r["ipopt"]["wall_time_s"] for r in rows
+                  if r.get("ipopt", {}).get("solved") and r.get(name, {}).get("solved")]
+        out[f"{name}_over_ipopt"] = {"pairs": len(ratios), "bar": IPOPT_RATIO_BAR,
+                                     "median": float(np.median(ratios)) if ratios else float("nan")}
+    paired = out["cold_over_ipopt"]["pairs"]
     out["bar_pass"] = bool(all(out[s]["solved"] == out[s]["runs"] and out[s]["over_deadline"] == 0
                                for s in ("cold", "auto"))
                            and paired and out["cold_over_ipopt"]["median"] <= IPOPT_RATIO_BAR)
@@ -106,8 +114,9 @@ def markdown(doc: dict) -> str:
     lines += ["", "; ".join(f"{k}: {s[k]['solved']}/{s[k]['runs']} solved and feasible, longest plan "
                             f"{s[k]['max_plan_time_s']:.2f} s, median {s[k]['median_plan_time_s']:.2f} s"
                             for k in STARTS),
-              (f"median cold plan time / IPOPT time over the {s['cold_over_ipopt']['pairs']} problems IPOPT "
-               f"solves: {s['cold_over_ipopt']['median']:.3f} (bar <= {IPOPT_RATIO_BAR})")]
+              *(f"median {k} plan time / IPOPT time over the {s[k + '_over_ipopt']['pairs']} problems IPOPT "
+                f"solves: {s[k + '_over_ipopt']['median']:.3f} (bar <= {IPOPT_RATIO_BAR})"
+                for k in ("cold", "cold_clarabel"))]
     return "\n".join(lines) + "\n"
 
 
@@ -121,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.only:
         files = [f for f in files if f.stem in args.only.split(",")]
     config = GustoConfig()
+    configs = {name: config.with_overrides(overrides) for name, (_, overrides) in ROWS.items()}
     plan(load_problem(files[0]), config, provider("auto"))  # warm-up: imports, torch, the model, the OOD detector
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=REPO,
                             check=False).stdout.strip()
@@ -130,8 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     for f in files:
         problem = load_problem(f)
         row = {"problem": f.stem, "num_knots": problem.num_knots, "horizon_s": problem.horizon_s}
-        for start in STARTS:
-            row[start] = gusto_row(problem, start, config)
+        for name, (start, _) in ROWS.items():
+            row[name] = gusto_row(problem, start, configs[name])
         if not args.no_ipopt:
             row["ipopt"] = ipopt_row(problem)
         doc["rows"].append(row)

@@ -42,6 +42,7 @@ class IterationRecord:
     qp_status: str
     qp_time_s: float
     qp_start: str = ""  # where ADMM began this QP: guess | equality (first QP); kept | estimate | newton
+    qp_solver: str = "osqp"  # whose solution was taken: osqp, or the fallback (osqp_fallback) after OSQP's cap
 
 
 @dataclass

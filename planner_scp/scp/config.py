@@ -35,6 +35,9 @@ def _check(part: Any, checks: Mapping[str, bool], prefix: str = "") -> None:
 
 #: the guesses a stalled plan may start again from ("" turns the restart off)
 STALL_RESTARTS = ("", "geometric", "cold")
+#: ``osqp_fallback`` values: "" (none) or the interior-point solver that re-solves a QP OSQP left at
+#: its iteration cap (scp.qp.interior_point)
+QP_FALLBACKS = ("", "clarabel")
 
 
 @dataclass(frozen=True)
@@ -94,10 +97,12 @@ class OsqpSettings:
     polish: bool = True  # polishing recovers a high-accuracy solution from a 1e-4 ADMM solve
     rho: float = 0.1
     adaptive_rho: bool = True
+    fallback: str = ""  # "clarabel": a QP left at max_iter is re-solved by an interior-point method
 
     def __post_init__(self) -> None:
         _check(self, {"max_iter": self.max_iter >= 1, "eps_abs": self.eps_abs >= 0, "eps_rel": self.eps_rel >= 0,
-                      "eps_min": self.eps_min >= 0, "rho": self.rho > 0}, prefix=OSQP_PREFIX)
+                      "eps_min": self.eps_min >= 0, "rho": self.rho > 0,
+                      "fallback": self.fallback in QP_FALLBACKS}, prefix=OSQP_PREFIX)
 
     def solver_settings(self) -> dict[str, Any]:
         """The keyword arguments of ``osqp.OSQP.setup``."""

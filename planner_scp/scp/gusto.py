@@ -184,7 +184,7 @@ def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory) -> tuple[C
     delta, omega = cfg.trust_region_init, cfg.penalty_init
     lin = linearize(problem, x_ref, u_ref)
     qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables,
-                          trust_rows=not cfg.lazy_trust_region)
+                          trust_rows=not cfg.lazy_trust_region, fallback=cfg.osqp_fallback)
     equality = cfg.equality_start and problem.num_knots <= cfg.equality_start_max_knots
     first_start = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
     qp_time = qp.take_osqp_time()
@@ -311,7 +311,7 @@ def _outside_trust_region(problem: PlanProblem, st: _LoopState, sol: QPSolution,
 def _with_trust_rows(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, sol: QPSolution) -> ConvexSubproblem:
     """The subproblem with its trust-region rows, about the current reference, warm-started from ``sol``."""
     qp = ConvexSubproblem(problem, st.lin, st.delta, st.omega, cfg.osqp_settings(), cfg.scale_variables,
-                          trust_rows=True)
+                          trust_rows=True, fallback=cfg.osqp_fallback)
     if st.eps != (cfg.osqp_eps_abs, cfg.osqp_eps_rel):
         qp.set_tolerance(*st.eps)
     st.qp_start = qp.warm_start_from(sol.x, sol.u, estimate_duals=cfg.dual_warm_start,
@@ -537,7 +537,7 @@ def _record(callback, res: PlanResult, it: int, accepted: bool, reason: str, rho
     rec = IterationRecord(iteration=it, accepted=accepted, reason=reason, rho=float(rho), trust_region=float(delta),
                           penalty=float(omega), step=float(step), constraint_violation=float(g_bar), cost=float(cost),
                           qp_iterations=sol.iterations, qp_status=sol.status.name.lower(), qp_time_s=sol.osqp_time_s,
-                          qp_start=qp_start)
+                          qp_start=qp_start, qp_solver=sol.solver)
     res.history.append(rec)
     if callback is not None:
         callback(rec)

@@ -22,6 +22,7 @@ from planner_scp.core.scaling import Scaling
 from planner_scp.scp.linearization import Linearization
 from planner_scp.scp.qp import duals
 from planner_scp.scp.qp.assembly import constant_values, write_linearization, write_weights
+from planner_scp.scp.qp.interior_point import InteriorPointSolution, require_clarabel, solve_interior_point
 from planner_scp.scp.qp.layout import layout_for
 from planner_scp.scp.qp.newton_start import NewtonStart, newton_start
 from planner_scp.scp.qp.residual import Tolerance, kkt_residual
@@ -32,8 +33,12 @@ class ConvexSubproblem:
     """The QP of one plan: layout shared, values and OSQP workspace built once, values updated per iteration."""
 
     def __init__(self, problem: PlanProblem, lin: Linearization, trust_region: float, penalty: float,
-                 osqp_settings: dict, scale_variables: bool = True, trust_rows: bool = True):
+                 osqp_settings: dict, scale_variables: bool = True, trust_rows: bool = True,
+                 fallback: str = ""):
         self.problem = problem
+        self.fallback = fallback  # "clarabel": a QP OSQP leaves at its iteration cap is re-solved (interior_point)
+        if fallback:
+            require_clarabel()
         self.scaling = Scaling.for_problem(problem, scale_variables)
         self.layout = layout_for(problem.num_knots, len(problem.keep_outs), problem.environment.planar, trust_rows)
         self.values = constant_values(problem, self.layout, self.scaling)
@@ -160,17 +165,24 @@ class ConvexSubproblem:
 
     # ------------------------------------------------------------------ solve
     def solve(self) -> QPSolution:
-        """Solve the current QP (OSQP warm-starts from its last iterate or the given start)."""
+        """Solve the current QP (OSQP warm-starts from its last iterate or the given start). With a
+        ``fallback``, a QP OSQP leaves at its iteration cap (unsolved, or solved only inaccurately) gets
+        the interior-point solution instead of ADMM's last iterate (its time counts as the QP's; OSQP's
+        iterations are still the count)."""
         res = self.workspace.solve()
         used = int(res.info.iter)
         info = res.info
         status = map_status(info.status_val)
+        z, y, objective, solver = res.x, res.y, float(info.obj_val), "osqp"
+        if status in (QPStatus.MAX_ITERATIONS, QPStatus.SOLVED_INACCURATE) and self.fallback:
+            ip = self._interior_point()
+            if ip.solved:
+                z, y, objective, status, solver = ip.z, ip.y, ip.objective, QPStatus.SOLVED, self.fallback
         osqp_time = self.workspace.take_time()
         lay = self.layout
-        z = res.x
         self._last_z = self._last_y = None
-        if res.y is not None and np.all(np.isfinite(res.y)):
-            self._last_y = np.array(res.y)
+        if y is not None and np.all(np.isfinite(y)):
+            self._last_y = np.array(y)
         if z is None or not np.all(np.isfinite(z)):
             z = np.full(lay.nz, np.nan)
             if status in (QPStatus.SOLVED, QPStatus.SOLVED_INACCURATE):
@@ -182,4 +194,14 @@ class ConvexSubproblem:
         u = z[lay.off_u: lay.off_tr].reshape(N, NU) * sc.u_scale
         return QPSolution(status=status, x=x, u=u, trust_slack=z[lay.off_tr: lay.off_ob],
                           obstacle_slack=z[lay.off_ob:].reshape(N, lay.n_obs), iterations=used,
-                          osqp_time_s=osqp_time, objective=float(info.obj_val))
+                          osqp_time_s=osqp_time, objective=objective, solver=solver)
+
+    def _interior_point(self) -> InteriorPointSolution:
+        """The current QP solved by the fallback; OSQP is warm-started at its solution, so that a QP
+        that keeps OSQP's iterate (``"kept"``) starts from it."""
+        v = self.values
+        with self.workspace.timed():
+            ip = solve_interior_point(v.P, v.q, self.matrix(), v.l, v.u)
+        if ip.solved:
+            self.workspace.warm_start(ip.z, ip.y)
+        return ip

@@ -54,8 +54,9 @@ class QPSolution:
     trust_slack: np.ndarray  # (N,), scaled units
     obstacle_slack: np.ndarray  # (N, n_obs), units of KEEPOUT_SCALE metres
     iterations: int
-    osqp_time_s: float  # inside OSQP since the previous solve (updates and warm starts included)
+    osqp_time_s: float  # inside the QP solvers since the previous solve (updates, warm starts, a fallback)
     objective: float
+    solver: str = "osqp"  # whose solution this is: "osqp", or the fallback that re-solved a capped QP
 
 
 class OsqpWorkspace:
@@ -64,12 +65,13 @@ class OsqpWorkspace:
     def __init__(self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray,
                  u: np.ndarray, settings: dict[str, Any]) -> None:
         self.pending_s = 0.0
-        with self._timed():
+        with self.timed():
             self.solver = osqp.OSQP()
             self.solver.setup(P, q, A, l, u, **settings)
 
     @contextmanager
-    def _timed(self) -> Iterator[None]:
+    def timed(self) -> Iterator[None]:
+        """Count the wall time of the block as the QP solver's (OSQP's calls, a fallback solve)."""
         t0 = time.perf_counter()
         try:
             yield
@@ -78,12 +80,12 @@ class OsqpWorkspace:
 
     def update(self, **values: np.ndarray) -> None:
         """New values with the same pattern (``q``, ``l``, ``u``, ``Ax``)."""
-        with self._timed():
+        with self.timed():
             self.solver.update(**values)
 
     def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
         """ADMM's next start: primal ``x``, multipliers ``y``."""
-        with self._timed():
+        with self.timed():
             self.solver.warm_start(x=x, y=y)
 
     def set_tolerance(self, eps_abs: float, eps_rel: float) -> None:
@@ -92,7 +94,7 @@ class OsqpWorkspace:
 
     def solve(self) -> Any:
         """OSQP's result object of one solve."""
-        with self._timed():
+        with self.timed():
             return self.solver.solve(raise_error=False)
 
     def take_time(self) -> float:
