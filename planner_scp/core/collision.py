@@ -6,7 +6,9 @@ distances, and any one of those planes is a valid (conservative) linearisation, 
 face plane under-estimates the signed distance of a convex set. Picking each knot's nearest
 face makes a straight initial guess through a thin wall push half its knots one way and half
 the other, and GuSTO stalls; so for the knots inside a box we pick *one* face for all of
-them: not the faces where the reference path enters and leaves the box, nor a face with no room
+them. Where the reference path enters and leaves the box by opposite faces, not those two; where
+it cuts a corner (in and out by adjacent faces), one of those two, round the corner it cuts (a
+side face would send it the long way round, often into a dead end). Never a face with no room
 beyond its clearance plane, and among the rest the one needing the smallest push. A face has no
 room where the keep-in ends, or another keep-out begins, before a path round it could keep its
 distance: the QP cannot meet that plane without slack, and the exact penalty then presses the plan
@@ -89,12 +91,15 @@ def linearize_keepouts(problem: PlanProblem, r_ref: np.ndarray) -> tuple[np.ndar
         first, last = inside[0], inside[-1]
         a = r_ref[max(first - 1, 0)] if first > 0 else problem.start.position
         b = r_ref[min(last + 1, K - 1)]
-        excluded = _crossing_faces(box, a, b)
+        crossing = _crossing_faces(box, a, b)
+        if len({f % 3 for f in crossing}) == 2:  # in and out by adjacent faces: round that corner
+            candidates = sorted(crossing)
+        else:  # through opposite faces (or one): out by a side face
+            candidates = [f for f in range(6) if f not in crossing]
         if planar:
-            excluded |= {2, 5}
+            candidates = [f for f in candidates if f not in (2, 5)]
         planes = _plane_distance(box, r_ref[inside])
         push = np.sum(np.maximum(problem.safe_distance - planes, 0.0), axis=0)
-        candidates = [f for f in range(6) if f not in excluded]
         if not candidates:
             continue
         room = _room(problem, box)

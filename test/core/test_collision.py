@@ -60,3 +60,12 @@ def test_equal_pushes_go_to_the_side_with_more_room(iss):
     env = _keep_in(iss, [10.5 - 0.31 - 0.3, -9.5, 3.0], [11.3 + 0.31 + 0.3, -3.0, 5.3 + 0.31 + 0.3])
     problem = make_problem(env, START, GOAL, obstacles=[BOX], num_knots=40)
     assert _face_normal(problem) == (0, 0, -1)
+
+
+def test_a_line_that_cuts_a_corner_leaves_round_that_corner(iss):
+    # the line enters by the -x face and leaves by the +y face: the knots inside go out through one of
+    # those two, not through -y or +x, which lead the long way round
+    env = _keep_in(iss, [9.0, -9.5, 3.5], [12.8, -3.0, 6.3])
+    box = ([10.9, -6.9, 4.6], [11.3, -6.5, 5.2])
+    problem = make_problem(env, [10.3, -7.6, 4.9], [11.6, -5.9, 4.9], obstacles=[box], num_knots=60)
+    assert _face_normal(problem) in {(-1, 0, 0), (0, 1, 0)}
