@@ -113,8 +113,10 @@ def test_evaluate_writes_paired_table(tmp_path, tiny_dataset):
     from planner_scp.learning.offline.train import TrainConfig, train
 
     train(tiny_dataset, tmp_path / "m", TrainConfig(epochs=3, patience=3, threads=1))
+    # N = 10: the auto verdict pairs auto with cold, so cold must solve an Obs_2 instance (at N = 8 the first
+    # one's converged plan fails the independent check's dense keep-in test by 6 mm)
     config = EvalConfig(environments=("iss",), categories=("TransOnly", "Obs_OOD", "Obs_2"), per_category=2,
-                        num_knots=8, model=str(tmp_path / "m"), shard_size=2, bootstrap=200)
+                        num_knots=10, model=str(tmp_path / "m"), shard_size=2, bootstrap=200)
     report = evaluate(tmp_path / "ev", config, jobs=1, progress=False)
     results = json.loads((tmp_path / "ev" / "results.json").read_text())
     group = results["groups"]["iss/TransOnly"]
