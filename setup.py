@@ -52,7 +52,7 @@ setup(
             "ros-nav-msgs", "ros-trajectory-msgs", "ros-visualization-msgs", "ros-diagnostic-msgs",
         ],
         "peer": ["casadi>=3.6"],
-        "ipm": ["clarabel"],
+        "ipm": ["clarabel>=0.11"],
         "dataset": ["tqdm", "joblib", "dask[distributed]"],
         "analysis": ["matplotlib"],
         "test": ["pytest", "hypothesis", "ruff"],

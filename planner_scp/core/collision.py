@@ -8,8 +8,9 @@ face makes a straight initial guess through a thin wall push half its knots one 
 the other, and GuSTO stalls; so for the knots inside a box we pick *one* face for all of
 them. Where the reference path enters and leaves the box by opposite faces, not those two; where
 it cuts a corner (in and out by adjacent faces), one of those two, round the corner it cuts (a
-side face would send it the long way round, often into a dead end). Never a face with no room
-beyond its clearance plane, and among the rest the one needing the smallest push. A face has no
+side face would send it the long way round, often into a dead end). A face with no room beyond its
+clearance plane only where no face the rule allows has room, and among the rest the one needing the
+smallest push. A face has no
 room where the keep-in ends, or another keep-out begins, before a path round it could keep its
 distance: the QP cannot meet that plane without slack, and the exact penalty then presses the plan
 against the wall while omega grows. Near-ties in the push (a path through a box's centre needs the
@@ -31,12 +32,14 @@ def _plane_distance(box: Box, r: np.ndarray) -> np.ndarray:
 
 
 def _crossing_faces(box: Box, a: np.ndarray, b: np.ndarray) -> set[int]:
-    """Faces through which the segment a->b enters and leaves the box (slab test)."""
+    """Faces through which the segment a->b enters and leaves the box (slab test): none where the
+    segment misses the box, only the entry (exit) face where it ends (starts) inside."""
     d = b - a
-    faces: set[int] = set()
     t_in, t_out, f_in, f_out = -np.inf, np.inf, None, None
     for i in range(3):
         if abs(d[i]) < 1e-12:
+            if not box.lo[i] <= a[i] <= box.hi[i]:
+                return set()
             continue
         ta, tb = (box.lo[i] - a[i]) / d[i], (box.hi[i] - a[i]) / d[i]
         near, far = (i, i + 3) if d[i] > 0 else (i + 3, i)
@@ -45,14 +48,13 @@ def _crossing_faces(box: Box, a: np.ndarray, b: np.ndarray) -> set[int]:
             t_in, f_in = t_near, near
         if t_far < t_out:
             t_out, f_out = t_far, far
-    for f in (f_in, f_out):
-        if f is not None:
-            faces.add(f)
-    return faces
+    if t_in > t_out or t_out < 0.0 or t_in > 1.0:  # the segment misses the box
+        return set()
+    return {f for f, inside_end in ((f_in, t_in < 0.0), (f_out, t_out > 1.0)) if f is not None and not inside_end}
 
 
-#: faces whose mean push per knot is within this of the least tie, and the one with more room wins, m
-#: (a path through a box's centre needs the same push to every side)
+#: mean push per knot within which two faces tie (a path through a box's centre needs the same push to
+#: every side); the tie goes to the face with more room, m
 PUSH_TIE_M = 0.005
 
 
@@ -70,9 +72,9 @@ def _room(problem: PlanProblem, box: Box) -> np.ndarray:
         for i in range(3):
             if not np.delete(across, i).all():
                 continue
-            if other.hi[i] > box.hi[i]:
+            if other.lo[i] >= box.hi[i]:  # wholly beyond the hi face
                 ceiling_hi[i] = min(ceiling_hi[i], other.lo[i] - d)
-            if other.lo[i] < box.lo[i]:
+            if other.hi[i] <= box.lo[i]:  # wholly beyond the lo face
                 ceiling_lo[i] = max(ceiling_lo[i], other.hi[i] + d)
     return np.concatenate([(box.lo - d) - ceiling_lo, ceiling_hi - (box.hi + d)])
 
@@ -92,18 +94,18 @@ def linearize_keepouts(problem: PlanProblem, r_ref: np.ndarray) -> tuple[np.ndar
         a = r_ref[max(first - 1, 0)] if first > 0 else problem.start.position
         b = r_ref[min(last + 1, K - 1)]
         crossing = _crossing_faces(box, a, b)
-        if len({f % 3 for f in crossing}) == 2:  # in and out by adjacent faces: round that corner
-            candidates = sorted(crossing)
-        else:  # through opposite faces (or one): out by a side face
-            candidates = [f for f in range(6) if f not in crossing]
-        if planar:
-            candidates = [f for f in candidates if f not in (2, 5)]
+        allowed = [f for f in range(6) if not (planar and f in (2, 5))]  # a planar robot stays in its plane
+        sides = [f for f in allowed if f not in crossing]
+        # in and out by adjacent faces: the path cuts the corner between them
+        corner = [f for f in allowed if f in crossing] if len({f % 3 for f in crossing}) == 2 else []
         planes = _plane_distance(box, r_ref[inside])
         push = np.sum(np.maximum(problem.safe_distance - planes, 0.0), axis=0)
+        room = _room(problem, box)
+        # round the corner the path cuts, else by a side face; with room beyond the face where one has it
+        tiers = ([f for f in corner if room[f] >= 0.0], [f for f in sides if room[f] >= 0.0], corner, sides)
+        candidates = next((t for t in tiers if t), [])
         if not candidates:
             continue
-        room = _room(problem, box)
-        candidates = [f for f in candidates if room[f] >= 0.0] or candidates
         mean_push = push / inside.size
         least = min(mean_push[f] for f in candidates)
         face = max((f for f in candidates if mean_push[f] <= least + PUSH_TIE_M), key=lambda f: room[f])

@@ -84,6 +84,7 @@ from planner_scp.guesses.resolve import resolve_guess
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.linearization import Linearization, linearize
 from planner_scp.scp.qp.assembly import KEEPOUT_SCALE
+from planner_scp.scp.qp.interior_point import require_clarabel
 from planner_scp.scp.qp.subproblem import ConvexSubproblem
 from planner_scp.scp.qp.workspace import QPSolution, QPStatus
 from planner_scp.scp.threads import blas_threads
@@ -124,6 +125,8 @@ def plan(problem: PlanProblem, config: GustoConfig | None = None, initial_guess:
                                       "attitude": problem.goal_attitude_tolerance})
     try:
         cfg = (config or GustoConfig()).with_overrides(problem.solver_overrides, field_prefix="solver")
+        if cfg.osqp_fallback:
+            require_clarabel()
         guess, guess_kind = resolve_guess(initial_guess, problem)
     except ProblemError as exc:
         base.message = str(exc)
@@ -146,7 +149,7 @@ class _LoopState:
     omega: float  # penalty weight omega
     g_ref: float  # true keep-out violation of the reference
     eps: tuple[float, float]  # OSQP's (eps_abs, eps_rel) now
-    qp_time: float  # wall time inside OSQP so far
+    qp_time: float  # wall time inside the QP solvers so far
     cost_ref: float = math.nan
     x_before: np.ndarray | None = None  # the accepted iterate before x_ref: a 2-cycle returns to it
     qp_start: str = ""  # where ADMM begins the next QP (subproblem.warm_start_from / update)
@@ -176,7 +179,8 @@ class _Candidate:
     psi: np.ndarray | None = None  # the true discrete map at the candidate (when rho was computed)
 
 
-def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory) -> tuple[ConvexSubproblem, _LoopState]:
+def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
+           deadline: float = math.inf) -> tuple[ConvexSubproblem, _LoopState]:
     """The reference from the guess, the first subproblem and its warm start (the state's ``qp_start``)."""
     x_ref = guess.x.copy()
     x_ref[0] = problem.start.as_vector()
@@ -184,7 +188,7 @@ def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory) -> tuple[C
     delta, omega = cfg.trust_region_init, cfg.penalty_init
     lin = linearize(problem, x_ref, u_ref)
     qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables,
-                          trust_rows=not cfg.lazy_trust_region, fallback=cfg.osqp_fallback)
+                          trust_rows=not cfg.lazy_trust_region, fallback=cfg.osqp_fallback, deadline=deadline)
     equality = cfg.equality_start and problem.num_knots <= cfg.equality_start_max_knots
     first_start = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
     qp_time = qp.take_osqp_time()
@@ -197,7 +201,7 @@ def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory) -> tuple[C
 
 def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanResult,
            callback, should_stop, t_start: float) -> PlanResult:
-    qp, st = _start(problem, cfg, guess)
+    qp, st = _start(problem, cfg, guess, t_start + cfg.time_limit_s if cfg.time_limit_s else math.inf)
     res.first_qp_start = st.qp_start
     xs = qp.scaling.x_scale
     for it in range(1, cfg.max_iterations + 1):
@@ -211,7 +215,7 @@ def _gusto(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, res: PlanR
             res.qp_iterations += sol.iterations
             st.newton_steps += qp.newton_steps
             st.newton_time_s += qp.newton_time_s
-            qp = _with_trust_rows(problem, cfg, st, sol)
+            qp = _with_trust_rows(problem, cfg, st, sol, qp.deadline)
             sol = qp.solve()
         st.qp_time += sol.osqp_time_s
         res.scp_iterations = it
@@ -291,7 +295,7 @@ def _restart(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, qp: ConvexS
         return None
     res.restart = (f"{kind} after SCP iteration {it} (keep-out violation {st.g_ref:.3g} m, "
                    f"penalty weight {st.omega:.3g})")
-    new_qp, new_st = _start(problem, cfg, guess)
+    new_qp, new_st = _start(problem, cfg, guess, qp.deadline)
     new_st.qp_time += st.qp_time
     new_st.newton_steps = st.newton_steps + qp.newton_steps
     new_st.newton_time_s = st.newton_time_s + qp.newton_time_s
@@ -308,10 +312,11 @@ def _outside_trust_region(problem: PlanProblem, st: _LoopState, sol: QPSolution,
     return float(np.max(np.abs((x - st.x_ref) / xs))) > st.delta * (1 + cfg.trust_region_tolerance)
 
 
-def _with_trust_rows(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, sol: QPSolution) -> ConvexSubproblem:
+def _with_trust_rows(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, sol: QPSolution,
+                     deadline: float) -> ConvexSubproblem:
     """The subproblem with its trust-region rows, about the current reference, warm-started from ``sol``."""
     qp = ConvexSubproblem(problem, st.lin, st.delta, st.omega, cfg.osqp_settings(), cfg.scale_variables,
-                          trust_rows=True, fallback=cfg.osqp_fallback)
+                          trust_rows=True, fallback=cfg.osqp_fallback, deadline=deadline)
     if st.eps != (cfg.osqp_eps_abs, cfg.osqp_eps_rel):
         qp.set_tolerance(*st.eps)
     st.qp_start = qp.warm_start_from(sol.x, sol.u, estimate_duals=cfg.dual_warm_start,

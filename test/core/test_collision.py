@@ -34,7 +34,8 @@ def test_the_knots_inside_leave_by_a_side_face_not_the_entry_or_exit(iss):
 
 
 def test_a_face_whose_clearance_plane_is_beyond_the_keep_in_is_not_taken(iss):
-    # the keep-in's ceiling is 0.25 m above the box: less than the safe distance (0.31 m) over the top;
+    # the robot centre's ceiling (keep-in less radius and margin) is 0.24 m above the box: less than the
+    # safe distance (0.31 m) over the top;
     # the floor and the +x wall leave room, and the line is nearer the top than any other side
     env = _keep_in(iss, [9.0, -9.5, 3.5], [12.8, -3.0, 5.55 + 0.26])
     problem = make_problem(env, [10.9, -7.5, 5.0], [10.9, -5.4, 5.0], obstacles=[BOX], num_knots=40)
@@ -69,3 +70,12 @@ def test_a_line_that_cuts_a_corner_leaves_round_that_corner(iss):
     box = ([10.9, -6.9, 4.6], [11.3, -6.5, 5.2])
     problem = make_problem(env, [10.3, -7.6, 4.9], [11.6, -5.9, 4.9], obstacles=[box], num_knots=60)
     assert _face_normal(problem) in {(-1, 0, 0), (0, 1, 0)}
+
+
+def test_a_keep_out_beside_the_box_does_not_close_the_way_over_it(iss):
+    # a second box touching the first's +x face and reaching higher: it is beside the top's way, not over it
+    env = _keep_in(iss, [9.0, -9.5, 3.5], [12.8, -3.0, 6.3])
+    start, goal = [10.9, -7.5, 5.0], [10.9, -5.4, 5.0]
+    beside = Box(np.array([11.3, -6.85, 4.5]), np.array([11.6, -6.05, 5.8]))
+    problem = make_problem(env, start, goal, obstacles=[BOX], zone_keepouts=[beside], num_knots=40)
+    assert _face_normal(problem) == (0, 0, 1)  # the least push, as without the neighbour

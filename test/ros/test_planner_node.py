@@ -262,3 +262,28 @@ def test_parameter_overrides_are_validated_at_start():
     with (hard_timeout(30), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt,
           pytest.raises(ValueError, match="max_iterations must be an integer")):
             PlannerNode(context=rt.context, parameter_overrides=[Parameter("max_iterations", value=0)])
+
+
+def test_a_stalled_plan_names_its_restart_in_the_status():
+    """A virtual obstacle walled across the module leaves no way through: the plan stalls against it,
+    restarts once from the geometric path (scp.gusto), fails, and its status says so (``restart``)."""
+    from visualization_msgs.msg import MarkerArray
+
+    from planner_scp.core.problem import Box
+    from planner_scp.files.resources import config_dir
+    from planner_scp.files.zones import load_zone_file
+    from planner_scp.ros.interface import ZONES_TOPIC
+    from planner_scp.ros.qos import LATCHED
+
+    iss = load_zone_file(config_dir() / "zones" / "iss.yaml")
+    wall = Box(np.array([9.0, -6.3, 3.0]), np.array([13.0, -6.1, 7.0]))  # 0.5 m beyond GOAL, 0.7 m beyond START
+    with hard_timeout(150), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, num_knots=20, initial_guess="cold")
+        pub = h.client.create_publisher(MarkerArray, ZONES_TOPIC, LATCHED)
+        pub.publish(rc.zones_to_markers(iss.keep_in, iss.keep_out, rc.ns_to_stamp(1), obstacles=[wall]))
+        wait_for(lambda: h.node.zones.obstacles, 10.0, "the zones with the wall")
+        st = h.status(h.send([START, ((10.9, -5.6, 4.9), START[1])]), timeout_s=60)
+        assert st["response_name"] != "SUCCESS" and st["keep_out_zones"] == "1", st
+        assert st["restart"].startswith("geometric after SCP iteration "), st
+        ok = h.status(h.send([START, GOAL]), timeout_s=30)  # a move this side of the wall: no restart
+        assert ok["response_name"] == "SUCCESS" and "restart" not in ok, ok

@@ -104,9 +104,11 @@ def _over_the_top(problem):
 def test_a_plan_stalled_against_a_narrow_gap_restarts_from_the_geometric_path(iss):
     problem = _under_the_notch(iss)
     guess = _over_the_top(problem)
+    stuck = []
     alone = plan(problem, GustoConfig().with_overrides({"max_iterations": 15, "stall_restart": ""}),
-                 initial_guess=guess)
+                 initial_guess=guess, callback=stuck.append)
     assert alone.status is PlanStatus.FAILED and "omega_max" in alone.message  # Algorithm 1 stays stuck
+    assert all(h.constraint_violation > 0.02 for h in stuck[1:])  # held against the keep-out throughout
     history = []
     res = plan(problem, GustoConfig().with_overrides({"max_iterations": 15}), initial_guess=guess,
                callback=history.append)

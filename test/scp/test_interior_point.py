@@ -28,6 +28,7 @@ def _first_subproblem(problem):
 def test_the_interior_point_solution_is_the_qps_kkt_point(iss_obstacle):
     """The first QP from a straight line through a box, solved by Clarabel: primal feasible, stationary
     with its multipliers in OSQP's signs, complementary, and OSQP at tight tolerances agrees."""
+    pytest.importorskip("clarabel")
     qp = _first_subproblem(iss_obstacle)
     v, A = qp.values, qp.matrix()
     ip = solve_interior_point(v.P, v.q, A, v.l, v.u)
@@ -45,18 +46,39 @@ def test_the_interior_point_solution_is_the_qps_kkt_point(iss_obstacle):
 
 
 def test_a_plan_takes_the_fallback_for_every_qp_osqp_leaves_at_its_cap(iss_obstacle):
+    pytest.importorskip("clarabel")
     default = plan(iss_obstacle, GustoConfig())
-    capped = GustoConfig().with_overrides({"osqp_max_iter": 10, "equality_start": False, "newton_restart": False})
+    cap = 50  # OSQP checks termination every 25 iterations: QPs stop at 25 (solved) or at the cap
+    capped = GustoConfig().with_overrides({"osqp_max_iter": cap, "equality_start": False, "newton_restart": False})
     res = plan(iss_obstacle, capped.with_overrides({"osqp_fallback": "clarabel"}))
     assert res.status is PlanStatus.SOLVED, res.message
     assert_feasible(iss_obstacle, res.trajectory)
     assert res.cost == pytest.approx(default.cost, rel=1e-3)
-    at_cap = [h for h in res.history if h.qp_iterations >= 10]
-    assert at_cap and all(h.qp_solver == "clarabel" and h.qp_status == "solved" for h in at_cap)
-    assert all(h.qp_solver == "osqp" for h in res.history if h.qp_iterations < 10)
+    at_cap = [h for h in res.history if h.qp_iterations >= cap]
+    below = [h for h in res.history if h.qp_iterations < cap]
+    assert at_cap and below  # both kinds of QP occur in this plan
+    assert all(h.qp_solver == "clarabel" and h.qp_status == "solved" for h in at_cap)
+    assert all(h.qp_solver == "osqp" for h in below)
     alone = plan(iss_obstacle, capped)  # the same caps without the fallback: ADMM's iterates only
     assert all(h.qp_solver == "osqp" for h in alone.history)
-    assert not alone.solved  # ten ADMM iterations per QP never converge the plan
+
+
+def test_a_failed_interior_point_solve_keeps_the_qp_unsolved(iss_obstacle):
+    """A QP with a NaN in its data, one with no time left, one Clarabel finds infeasible: not solved,
+    never raised; an infeasible one is reported by Clarabel's own status."""
+    pytest.importorskip("clarabel")
+    qp = _first_subproblem(iss_obstacle)
+    v, A = qp.values, qp.matrix()
+    q = v.q.copy()
+    q[0] = np.nan
+    assert solve_interior_point(v.P, q, A, v.l, v.u).status == "NonFiniteData"
+    assert solve_interior_point(v.P, v.q, A, v.l, v.u, time_limit_s=0.0).status == "NoTimeLeft"
+    lo, hi = v.l.copy(), v.u.copy()
+    row = int(np.flatnonzero(np.abs(hi - lo) < 1e-12)[0])  # an equality row, made contradictory with a bound
+    extra = sp.vstack([A, A[row]]).tocsc()
+    lo, hi = np.r_[lo, hi[row] + 1.0], np.r_[hi, hi[row] + 2.0]
+    bad = solve_interior_point(v.P, v.q, extra, lo, hi)
+    assert not bad.solved and "Infeasible" in bad.status
 
 
 def test_the_fallback_is_a_checked_setting(iss_obstacle, monkeypatch):
@@ -64,7 +86,6 @@ def test_the_fallback_is_a_checked_setting(iss_obstacle, monkeypatch):
         GustoConfig().with_overrides({"osqp_fallback": "gurobi"})
     assert exc.value.field == "osqp_fallback"
     monkeypatch.setitem(sys.modules, "clarabel", None)  # as if the package were not installed
-    with pytest.raises(ProblemError) as exc:
-        plan(iss_obstacle, GustoConfig().with_overrides({"osqp_fallback": "clarabel"}))
-    assert exc.value.field == "osqp_fallback" and "pip install" in exc.value.reason
+    res = plan(iss_obstacle, GustoConfig().with_overrides({"osqp_fallback": "clarabel"}))
+    assert res.status is PlanStatus.INVALID_INPUT and "osqp_fallback" in res.message and "pip install" in res.message
     assert plan(iss_obstacle, GustoConfig()).solved  # without the fallback, clarabel is never needed

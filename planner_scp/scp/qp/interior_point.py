@@ -4,8 +4,7 @@ From a straight line through a box, the first QPs of a plan are nearly linear pr
 keep-out slacks' exact penalty dominates a small quadratic cost and many knots sit on the keep-in
 walls. ADMM converges slowly on such problems whatever rho, sigma, alpha or the scaling
 (docs/benchmarks.md), while an interior-point method's iteration count hardly depends on the
-conditioning. Clarabel (Rust, Apache-2.0,
-sparse LDL^T, from PyPI) is the fallback: ``GustoConfig(osqp_fallback="clarabel")``. OSQP stays the
+conditioning. Clarabel (Rust, Apache-2.0, sparse LDL^T, from PyPI) is the fallback: ``GustoConfig(osqp_fallback="clarabel")``. OSQP stays the
 solver of every QP and the one whose iterations are counted; the fallback only replaces the iterate
 of a QP that stopped at ``osqp_max_iter`` (unsolved or inaccurate) with that QP's exact solution.
 
@@ -18,7 +17,8 @@ bound, ``y <= 0`` at its lower one, ``P z + q + A'y = 0``).
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 from types import ModuleType
 
 import numpy as np
@@ -30,6 +30,8 @@ from planner_scp.core.errors import ProblemError
 INFINITE_BOUND = 1e19
 #: rows whose bounds differ by less than this are equality rows
 EQUALITY_GAP = 1e-12
+#: most interior-point iterations of one fallback solve (Clarabel's own default)
+MAX_ITERATIONS = 200
 
 
 @dataclass(frozen=True)
@@ -54,10 +56,18 @@ def require_clarabel() -> ModuleType:
 
 
 def solve_interior_point(P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, l: np.ndarray,
-                         u: np.ndarray) -> InteriorPointSolution:
-    """Solve ``min 1/2 z'Pz + q'z`` s.t. ``l <= A z <= u`` with Clarabel (``P``: upper triangle or full)."""
+                         u: np.ndarray, time_limit_s: float = math.inf) -> InteriorPointSolution:
+    """Solve ``min 1/2 z'Pz + q'z`` s.t. ``l <= A z <= u`` with Clarabel (``P``: upper triangle or full),
+    within ``time_limit_s``. Never raises on a solver failure: the answer is then not ``solved`` (and a
+    QP with a NaN anywhere is not solved at all)."""
     clarabel = require_clarabel()
     A = sp.csr_matrix(A)
+    m, n = A.shape
+    unsolved = InteriorPointSolution(False, "NotSolved", np.full(n, np.nan), np.full(m, np.nan), 0, math.nan)
+    if not all(np.all(np.isfinite(v)) for v in (q, l, u, A.data, sp.csc_matrix(P).data)):
+        return replace(unsolved, status="NonFiniteData")
+    if time_limit_s <= 0:
+        return replace(unsolved, status="NoTimeLeft")
     equal = np.abs(u - l) < EQUALITY_GAP
     upper = ~equal & (u < INFINITE_BOUND)
     lower = ~equal & (l > -INFINITE_BOUND)
@@ -67,11 +77,16 @@ def solve_interior_point(P: sp.spmatrix, q: np.ndarray, A: sp.spmatrix, l: np.nd
     cones = [clarabel.ZeroConeT(rows_e.size), clarabel.NonnegativeConeT(rows_u.size + rows_l.size)]
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    sol = clarabel.DefaultSolver(sp.triu(P, format="csc"), np.asarray(q, float), stacked, b, cones,
-                                 settings).solve()
+    settings.max_iter = MAX_ITERATIONS
+    settings.time_limit = float(time_limit_s)
+    try:
+        sol = clarabel.DefaultSolver(sp.triu(P, format="csc"), np.asarray(q, float), stacked, b, cones,
+                                     settings).solve()
+    except (ValueError, TypeError, RuntimeError, ArithmeticError) as exc:  # OSQP's iterate stands
+        return replace(unsolved, status=f"error: {exc}")
     status = str(sol.status).rsplit(".", 1)[-1]
     dual = np.asarray(sol.z, float)
-    y = np.zeros(A.shape[0])
+    y = np.zeros(m)
     ne, nu = rows_e.size, rows_u.size
     np.add.at(y, rows_e, dual[:ne])
     np.add.at(y, rows_u, dual[ne: ne + nu])

@@ -10,6 +10,7 @@ values in place.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -22,7 +23,7 @@ from planner_scp.core.scaling import Scaling
 from planner_scp.scp.linearization import Linearization
 from planner_scp.scp.qp import duals
 from planner_scp.scp.qp.assembly import constant_values, write_linearization, write_weights
-from planner_scp.scp.qp.interior_point import InteriorPointSolution, require_clarabel, solve_interior_point
+from planner_scp.scp.qp.interior_point import InteriorPointSolution, solve_interior_point
 from planner_scp.scp.qp.layout import layout_for
 from planner_scp.scp.qp.newton_start import NewtonStart, newton_start
 from planner_scp.scp.qp.residual import Tolerance, kkt_residual
@@ -34,11 +35,10 @@ class ConvexSubproblem:
 
     def __init__(self, problem: PlanProblem, lin: Linearization, trust_region: float, penalty: float,
                  osqp_settings: dict, scale_variables: bool = True, trust_rows: bool = True,
-                 fallback: str = ""):
+                 fallback: str = "", deadline: float = math.inf):
         self.problem = problem
         self.fallback = fallback  # "clarabel": a QP OSQP leaves at its iteration cap is re-solved (interior_point)
-        if fallback:
-            require_clarabel()
+        self.deadline = deadline  # time.perf_counter() by which a fallback solve must end (the plan's limit)
         self.scaling = Scaling.for_problem(problem, scale_variables)
         self.layout = layout_for(problem.num_knots, len(problem.keep_outs), problem.environment.planar, trust_rows)
         self.values = constant_values(problem, self.layout, self.scaling)
@@ -174,7 +174,8 @@ class ConvexSubproblem:
         info = res.info
         status = map_status(info.status_val)
         z, y, objective, solver = res.x, res.y, float(info.obj_val), "osqp"
-        if status in (QPStatus.MAX_ITERATIONS, QPStatus.SOLVED_INACCURATE) and self.fallback:
+        if self.fallback and used >= self.workspace.max_iter and status in (QPStatus.MAX_ITERATIONS,
+                                                                             QPStatus.SOLVED_INACCURATE):
             ip = self._interior_point()
             if ip.solved:
                 z, y, objective, status, solver = ip.z, ip.y, ip.objective, QPStatus.SOLVED, self.fallback
@@ -201,7 +202,7 @@ class ConvexSubproblem:
         that keeps OSQP's iterate (``"kept"``) starts from it."""
         v = self.values
         with self.workspace.timed():
-            ip = solve_interior_point(v.P, v.q, self.matrix(), v.l, v.u)
+            ip = solve_interior_point(v.P, v.q, self.matrix(), v.l, v.u, self.deadline - time.perf_counter())
         if ip.solved:
             self.workspace.warm_start(ip.z, ip.y)
         return ip

@@ -20,7 +20,7 @@ import scipy.sparse as sp
 
 
 class QPStatus(IntEnum):
-    """Outcome of one subproblem solve, mapped from OSQP's status."""
+    """Outcome of one subproblem solve, mapped from OSQP's status (SOLVED also where a fallback solved it)."""
 
     SOLVED = 1
     SOLVED_INACCURATE = 2
@@ -65,6 +65,7 @@ class OsqpWorkspace:
     def __init__(self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray,
                  u: np.ndarray, settings: dict[str, Any]) -> None:
         self.pending_s = 0.0
+        self.max_iter = int(settings.get("max_iter", 4000))  # OSQP's cap (its default where unset)
         with self.timed():
             self.solver = osqp.OSQP()
             self.solver.setup(P, q, A, l, u, **settings)
