@@ -12,6 +12,7 @@ planner_scp:
     osqp_max_iter: 1000             # OSQP ADMM iteration limit per QP
     osqp_eps_abs: 0.0001            # OSQP absolute tolerance (solutions are polished)
     osqp_eps_rel: 0.0001            # OSQP relative tolerance
+    osqp_fallback: ""               # a QP OSQP leaves at osqp_max_iter is solved again by: '' (nothing) or 'clarabel' (interior point, extra ipm)
     convergence_tolerance: 0.001    # accepted SCP step (scaled max-norm) that counts as converged
     dual_warm_start: true           # first QP: OSQP multipliers estimated from the initial guess (false: zero, as flown)
     dual_restart: true              # after an accepted SCP step: multipliers re-estimated for the new linearisation

@@ -25,7 +25,8 @@ from planner_scp.core.errors import ProblemError
 from planner_scp.core.problem import MAX_KNOTS, MIN_KNOTS
 from planner_scp.files.environment import load_environment
 from planner_scp.ros.interface import MIN_CONTROL_RATE_HZ
-from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.config import QP_FALLBACKS, GustoConfig
+from planner_scp.scp.qp.interior_point import require_clarabel
 
 #: Initial-guess kinds the ``initial_guess`` parameter accepts (``nn``: the paper's MLP, ``nn_set``: the
 #: obstacle-set model that sees every obstacle; both use ``model_path`` when it is set).
@@ -85,6 +86,18 @@ def _one_of(options: Sequence[str]) -> Callable[[Any], str | None]:
     return check
 
 
+def _check_qp_fallback(v: Any) -> str | None:
+    """One of QP_FALLBACKS, and installed (so that a plan never fails for want of it)."""
+    wrong = _one_of(QP_FALLBACKS)(v)
+    if wrong or not v:
+        return wrong
+    try:
+        require_clarabel()
+    except ProblemError as exc:
+        return exc.reason
+    return None
+
+
 def _check_environment(v: Any) -> str | None:
     try:
         load_environment(v)
@@ -130,6 +143,8 @@ SECTIONS: tuple[tuple[str, tuple[ParamSpec, ...]], ...] = (
         solver_param("osqp_eps_abs", "double", "OSQP absolute tolerance (solutions are polished)",
                   _float_in(0.0, 1.0, lo_open=True)),
         solver_param("osqp_eps_rel", "double", "OSQP relative tolerance", _float_in(0.0, 1.0)),
+        solver_param("osqp_fallback", "string", "a QP OSQP leaves at osqp_max_iter is solved again by: '' "
+                     "(nothing) or 'clarabel' (interior point, extra ipm)", _check_qp_fallback),
         solver_param("convergence_tolerance", "double",
                   "accepted SCP step (scaled max-norm) that counts as converged", _float_in(0.0, 10.0, lo_open=True)),
         solver_param("dual_warm_start", "bool",

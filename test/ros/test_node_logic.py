@@ -64,6 +64,7 @@ def test_the_shipped_params_file_is_the_schema_and_solver_defaults_are_gustos():
     ("environment", "moon", "cannot load environment 'moon'"),
     ("model_path", "/no/such/model.pt", "does not exist"),
     ("osqp_eps_abs", math.inf, "must be finite"),
+    ("osqp_fallback", "gurobi", "must be one of , clarabel"),
     ("clearance", "0.1", "clearance must be a double"),
     ("no_such_parameter", 1, "unknown parameter"),
 ])
@@ -93,6 +94,8 @@ def test_settings_snapshot_and_gusto_config():
     assert not flight.dual_warm_start and not flight.dual_restart
     with pytest.raises(ProblemError, match="dual_warm_start must be a bool"):
         PlannerSettings.from_parameters({"dual_warm_start": 1})
+    assert cfg.osqp_fallback == ""
+    assert PlannerSettings.from_parameters({"osqp_fallback": "clarabel"}).gusto_config().osqp_fallback == "clarabel"
     core = GustoConfig()
     assert cfg.equality_start == core.equality_start and cfg.equality_start_max_knots == core.equality_start_max_knots
     assert cfg.newton_restart == core.newton_restart and cfg.lazy_trust_region == core.lazy_trust_region
@@ -119,6 +122,15 @@ def test_settings_snapshot_and_gusto_config():
 def test_malformed_requests(req, code, text):
     rej = check_request(req)
     assert rej is not None and rej.code is code and text in rej.message, rej
+
+
+def test_a_fallback_that_is_not_installed_is_rejected_at_once(monkeypatch):
+    import sys
+
+    assert validate_parameter("osqp_fallback", "clarabel") is None
+    monkeypatch.setitem(sys.modules, "clarabel", None)  # as if the extra were not installed
+    assert "pip install" in validate_parameter("osqp_fallback", "clarabel")
+    assert validate_parameter("osqp_fallback", "") is None
 
 
 def test_well_formed_request_and_already_there():
