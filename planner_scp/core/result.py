@@ -43,6 +43,7 @@ class IterationRecord:
     qp_time_s: float
     qp_start: str = ""  # where ADMM began this QP: guess | equality (first QP); kept | estimate | newton
     qp_solver: str = "osqp"  # whose solution was taken: osqp, or the fallback (osqp_fallback) after OSQP's cap
+    fallback_iterations: int = 0  # the fallback's interior-point iterations on this QP (0: it did not run)
 
 
 @dataclass

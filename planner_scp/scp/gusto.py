@@ -542,7 +542,7 @@ def _record(callback, res: PlanResult, it: int, accepted: bool, reason: str, rho
     rec = IterationRecord(iteration=it, accepted=accepted, reason=reason, rho=float(rho), trust_region=float(delta),
                           penalty=float(omega), step=float(step), constraint_violation=float(g_bar), cost=float(cost),
                           qp_iterations=sol.iterations, qp_status=sol.status.name.lower(), qp_time_s=sol.osqp_time_s,
-                          qp_start=qp_start, qp_solver=sol.solver)
+                          qp_start=qp_start, qp_solver=sol.solver, fallback_iterations=sol.fallback_iterations)
     res.history.append(rec)
     if callback is not None:
         callback(rec)

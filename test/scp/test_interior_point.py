@@ -57,8 +57,8 @@ def test_a_plan_takes_the_fallback_for_every_qp_osqp_leaves_at_its_cap(iss_obsta
     at_cap = [h for h in res.history if h.qp_iterations >= cap]
     below = [h for h in res.history if h.qp_iterations < cap]
     assert at_cap and below  # both kinds of QP occur in this plan
-    assert all(h.qp_solver == "clarabel" and h.qp_status == "solved" for h in at_cap)
-    assert all(h.qp_solver == "osqp" for h in below)
+    assert all(h.qp_solver == "clarabel" and h.qp_status == "solved" and h.fallback_iterations > 0 for h in at_cap)
+    assert all(h.qp_solver == "osqp" and h.fallback_iterations == 0 for h in below)
     alone = plan(iss_obstacle, capped)  # the same caps without the fallback: ADMM's iterates only
     assert all(h.qp_solver == "osqp" for h in alone.history)
 

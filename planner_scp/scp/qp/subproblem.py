@@ -173,10 +173,11 @@ class ConvexSubproblem:
         used = int(res.info.iter)
         info = res.info
         status = map_status(info.status_val)
-        z, y, objective, solver = res.x, res.y, float(info.obj_val), "osqp"
+        z, y, objective, solver, fallback_iterations = res.x, res.y, float(info.obj_val), "osqp", 0
         if self.fallback and used >= self.workspace.max_iter and status in (QPStatus.MAX_ITERATIONS,
                                                                              QPStatus.SOLVED_INACCURATE):
             ip = self._interior_point()
+            fallback_iterations = ip.iterations
             if ip.solved:
                 z, y, objective, status, solver = ip.z, ip.y, ip.objective, QPStatus.SOLVED, self.fallback
         osqp_time = self.workspace.take_time()
@@ -195,7 +196,8 @@ class ConvexSubproblem:
         u = z[lay.off_u: lay.off_tr].reshape(N, NU) * sc.u_scale
         return QPSolution(status=status, x=x, u=u, trust_slack=z[lay.off_tr: lay.off_ob],
                           obstacle_slack=z[lay.off_ob:].reshape(N, lay.n_obs), iterations=used,
-                          osqp_time_s=osqp_time, objective=objective, solver=solver)
+                          osqp_time_s=osqp_time, objective=objective, solver=solver,
+                          fallback_iterations=fallback_iterations)
 
     def _interior_point(self) -> InteriorPointSolution:
         """The current QP solved by the fallback; OSQP is warm-started at its solution, so that a QP

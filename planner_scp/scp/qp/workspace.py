@@ -57,6 +57,7 @@ class QPSolution:
     osqp_time_s: float  # inside the QP solvers since the previous solve (updates, warm starts, a fallback)
     objective: float
     solver: str = "osqp"  # whose solution this is: "osqp", or the fallback that re-solved a capped QP
+    fallback_iterations: int = 0  # the fallback's own iterations (interior-point steps), where it ran
 
 
 class OsqpWorkspace:
