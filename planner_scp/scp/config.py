@@ -66,7 +66,7 @@ class ScpSettings:
     check_feasibility: bool = True
     blas_threads: int = 1  # BLAS threads while the plan runs (scp.threads; 0: leave BLAS's own setting)
     stall_restart: str = "geometric"  # guess a stalled plan starts again from, once ("": never; see scp.gusto)
-    stall_iterations: int = 3  # stalled: this many iterations with the penalty raised and the violation not shrinking
+    stall_iterations: int = 2  # stalled: this many iterations with the penalty raised and the violation not shrinking
 
     def __post_init__(self) -> None:
         _check(self, {

@@ -113,7 +113,7 @@ def test_a_plan_stalled_against_a_narrow_gap_restarts_from_the_geometric_path(is
     res = plan(problem, GustoConfig().with_overrides({"max_iterations": 15}), initial_guess=guess,
                callback=history.append)
     assert res.status is PlanStatus.SOLVED, res.message
-    assert res.restart.startswith("geometric after SCP iteration 4 ")  # 3 iterations after the first, not 12
+    assert res.restart.startswith("geometric after SCP iteration 3 ")  # 2 iterations after the first, not 12
     assert res.scp_iterations == len(history) <= 15
     assert res.qp_iterations == sum(h.qp_iterations for h in history)  # both attempts count
     assert_feasible(problem, res.trajectory)
