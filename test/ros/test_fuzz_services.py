@@ -49,6 +49,7 @@ DOCUMENTED: dict[str, tuple] = {
     "osqp_max_iter": ("int", 1, 1_000_000, False, ()),
     "osqp_eps_abs": ("double", 0.0, 1.0, True, ()),
     "osqp_eps_rel": ("double", 0.0, 1.0, False, ()),
+    "osqp_fallback": ("string", ("", "clarabel")),
     "convergence_tolerance": ("double", 0.0, 10.0, True, ()),
     "dual_warm_start": ("bool",), "dual_restart": ("bool",), "equality_start": ("bool",),
     "newton_restart": ("bool",), "lazy_trust_region": ("bool",),
