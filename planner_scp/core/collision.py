@@ -6,15 +6,14 @@ distances, and any one of those planes is a valid (conservative) linearisation, 
 face plane under-estimates the signed distance of a convex set. Picking each knot's nearest
 face makes a straight initial guess through a thin wall push half its knots one way and half
 the other, and GuSTO stalls; so for the knots inside a box we pick *one* face for all of
-them. Where the reference path enters and leaves the box by opposite faces, not those two; where
-it cuts a corner (in and out by adjacent faces), one of those two, round the corner it cuts (a
-side face would send it the long way round, often into a dead end). A face with no room beyond its
-clearance plane only where no face the rule allows has room, and among the rest the one needing the
-smallest push. A face has no
-room where the keep-in ends, or another keep-out begins, before a path round it could keep its
-distance: the QP cannot meet that plane without slack, and the exact penalty then presses the plan
-against the wall while omega grows. Near-ties in the push (a path through a box's centre needs the
-same push to every side) go to the face with more room. This is the "consistent exit face" rule.
+them. Where the reference path enters and leaves the box by opposite faces, a side face; where it
+cuts a corner (in and out by adjacent faces), one of those two, round the corner it cuts (a side
+face would send it the long way round, often into a dead end). Among those, faces with room beyond
+their clearance plane come first, and of them the one needing the smallest push. A face has no room
+where the keep-in ends, or another keep-out begins, before a path round it could keep its distance:
+the QP cannot meet that plane without slack, and the exact penalty then presses the plan against the
+wall while omega grows. Near-ties in the push (a path through a box's centre needs the same push to
+every side) go to the face with more room. This is the "consistent exit face" rule.
 """
 
 from __future__ import annotations
@@ -60,8 +59,8 @@ PUSH_TIE_M = 0.005
 
 def _room(problem: PlanProblem, box: Box) -> np.ndarray:
     """Room beyond each face's clearance plane (``safe_distance`` out from the face) (6,): up to the
-    position bounds, or to the clearance plane of another keep-out beyond that face and across the
-    box's footprint. Negative where a path round that face cannot keep its distances."""
+    position bounds, or to the clearance plane of another keep-out wholly beyond that face and across
+    the box's footprint. Negative where a path round that face cannot keep its distances."""
     lo, hi = problem.position_bounds
     d = problem.safe_distance
     ceiling_lo, ceiling_hi = lo.copy(), hi.copy()
