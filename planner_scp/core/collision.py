@@ -69,7 +69,7 @@ def _room(problem: PlanProblem, box: Box) -> np.ndarray:
             continue
         across = (other.lo < box.hi + d) & (other.hi > box.lo - d)  # overlaps the footprint, per axis
         for i in range(3):
-            if not np.delete(across, i).all():
+            if across.sum() - across[i] < 2:  # not across the footprint in the other two axes
                 continue
             if other.lo[i] >= box.hi[i]:  # wholly beyond the hi face
                 ceiling_hi[i] = min(ceiling_hi[i], other.lo[i] - d)

@@ -51,10 +51,10 @@ OSQP's iterate across linearisations (``dual_warm_start``, ``dual_restart``, ``e
 A plan whose keep-out violation stops shrinking while the penalty weight climbs (``stall_iterations``
 iterations with the violation above ``eps`` and down by less than STALL_DECREASE), or whose penalty
 weight passes ``omega_max`` with a keep-out still violated, starts once more from ``stall_restart`` (the geometric path around the
-keep-outs, by default) with the iterations and time it has left; outside the paper's algorithm. The
-linearised keep-outs push a start that crosses a box out through its nearest face; where the gap
-beyond that face is narrower than the safe distance, no penalty weight opens it, and the flight code
-failed there after omega_max. Iterations and times count both attempts; ``PlanResult.restart`` says
+keep-outs, by default) with the iterations and time it has left; outside the paper's algorithm. A
+guess that goes round a box through a gap narrower than the safe distance (the network's detour under
+the JEM's notch, say) is held there by the linearised keep-outs, no penalty weight opens the gap, and
+the flight code failed there after omega_max. Iterations and times count both attempts; ``PlanResult.restart`` says
 when it happened.
 
 With ``lazy_trust_region`` the subproblem leaves its trust-region rows out until a solution leaves the
@@ -391,10 +391,14 @@ def _reject(cfg: GustoConfig, st: _LoopState, reason: str) -> tuple[float, float
     return delta_used, st.omega / cfg.gamma_fail
 
 
+def _true_defect(cand: _Candidate, xs: np.ndarray) -> float:
+    """Summed scaled defect of a candidate (with ``psi``) against the true discrete dynamics."""
+    return float(np.sum(np.linalg.norm((cand.psi - cand.x[1:]) / xs, axis=1)))
+
+
 def _at_optimum(cfg: GustoConfig, cand: _Candidate, cost_change: float, xs: np.ndarray) -> bool:
     """An accepted candidate clear of the keep-outs whose step is small or whose optimum is flat."""
-    defect = float(np.sum(np.linalg.norm((cand.psi - cand.x[1:]) / xs, axis=1)))
-    flat = cost_change <= cfg.cost_tolerance * max(cand.cost, 1e-9) and defect <= cfg.dynamics_tolerance
+    flat = cost_change <= cfg.cost_tolerance * max(cand.cost, 1e-9) and _true_defect(cand, xs) <= cfg.dynamics_tolerance
     small = cand.step <= cfg.convergence_tolerance
     return cand.g_bar <= cfg.constraint_tolerance and (small or flat)
 
@@ -420,7 +424,7 @@ def _linearisation_fixed(problem: PlanProblem, cfg: GustoConfig, st: _LoopState,
               float(np.max(np.abs((cand.u[:, M] - lin.u_ref[:, M]) / us[M]))))
     if att > cfg.convergence_tolerance:
         return False
-    if float(np.sum(np.linalg.norm((cand.psi - cand.x[1:]) / xs, axis=1))) > cfg.dynamics_tolerance:
+    if _true_defect(cand, xs) > cfg.dynamics_tolerance:
         return False
     lim = problem.limits
     for values, limit in ((cand.x[1:, V], lim.v_max), (cand.x[1:, W], lim.w_max), (cand.u[:, F], lim.f_max),
