@@ -6,13 +6,14 @@ import numpy as np
 import osqp
 import pytest
 import scipy.sparse as sp
+from conftest import make_problem
 
 from planner_scp.files.problem_file import load_problem
 from planner_scp.guesses.cold import cold_guess
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
 from planner_scp.scp.linearization import linearize
-from planner_scp.scp.qp.newton_start import PROXIMAL, REGULARISATION
+from planner_scp.scp.qp.newton_start import PROGRESS_STEPS, PROXIMAL, REGULARISATION
 from planner_scp.scp.qp.subproblem import ConvexSubproblem
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -66,6 +67,19 @@ def test_from_the_cold_guess_the_newton_start_is_the_first_qps_solution(name, re
     assert _admm_iterations_from(qp, z, cold) > OSQP_CHECK_INTERVAL  # the guess itself is no such point
 
 
+def test_at_the_flight_grid_a_cold_line_through_a_box_reaches_the_first_qps_solution(iss):
+    """At N = 850 the straight line crosses a box over a run of knots: each dual step fixes one knot and
+    uncovers the next, so the largest violation saws up and down while it falls from window to window
+    (``PROGRESS_STEPS``); a test of single steps gave up after 17 and left OSQP at its cap."""
+    problem = make_problem(iss, [10.9, -8.2, 4.85], [10.9, -5.9, 4.85],
+                           obstacles=[([10.7, -7.25, 4.65], [11.1, -6.85, 5.05])], num_knots=850)
+    qp, z = _subproblem(problem, cold_guess(problem))
+    start = qp.newton_start(z)
+    assert start is not None and start.converged and start.residual <= 1.0
+    assert start.steps > PROGRESS_STEPS
+    assert _admm_iterations_from(qp, start.z, start.y) == OSQP_CHECK_INTERVAL
+
+
 @pytest.mark.parametrize("name", ["iss_rotation", "iss_obstacle"])
 def test_at_the_solution_with_its_multipliers_the_newton_start_stays_there(name, request):
     problem = request.getfixturevalue(name)
@@ -106,6 +120,32 @@ def test_the_start_nearest_the_kkt_conditions_is_taken(iss_rotation):
     again = plan(iss_rotation, initial_guess=solved.trajectory)
     assert again.solved and again.scp_iterations == 1 and again.qp_iterations == OSQP_CHECK_INTERVAL
     assert abs(again.cost - solved.cost) <= 1e-3 * solved.cost
+
+
+class _CountingEstimates(ConvexSubproblem):
+    """The subproblem, counting its multiplier estimates."""
+
+    estimates = 0
+
+    def estimate_duals(self, z):
+        self.estimates += 1
+        return super().estimate_duals(z)
+
+
+def test_a_newton_point_osqp_accepts_spares_the_other_candidates(iss_obstacle):
+    """Where the Newton point is one OSQP accepts at once, no other start could do better: the guess's
+    multipliers are not estimated, at the first QP or a restart."""
+    cfg, guess = GustoConfig(), cold_guess(iss_obstacle)
+    qp = _CountingEstimates(iss_obstacle, linearize(iss_obstacle, guess.x, guess.u), cfg.trust_region_init,
+                            cfg.penalty_init, cfg.osqp_settings())
+    assert qp.warm_start_from(guess.x, guess.u, equality_start=True) == "equality"
+    sol = qp.solve()
+    assert sol.iterations == OSQP_CHECK_INTERVAL
+    assert qp.update(linearize(iss_obstacle, sol.x, sol.u), cfg.trust_region_init, cfg.penalty_init,
+                     estimate_duals=True, newton=True) == "newton"
+    assert qp.estimates == 0
+    assert qp.warm_start_from(guess.x, guess.u, equality_start=False) == "guess"  # no Newton point: estimated
+    assert qp.estimates == 1
 
 
 def test_equality_start_max_knots_limits_the_first_qps_newton_start(iss_rotation):

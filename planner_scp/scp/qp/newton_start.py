@@ -14,9 +14,9 @@ the rows the previous QP's multipliers mark (the active set changes little betwe
 restart needs a few steps). Rows are added one at a time in the order the violations ask for (changing
 many at once, as a primal-dual active-set iteration does, cycles where an obstacle's touching knot moves
 with every pass): the goal polytope's vertex and the knots where the path touches a keep-out box come out
-as the dual steps find them. Where it does not converge within ``NEWTON_STEPS`` (a cold straight line
-through a box: the first subproblem's solution saturates the penalty over a long run of knots, one step
-per knot), the point it reached is still a candidate start. Multipliers follow OSQP (``y >= 0`` on a row
+as the dual steps find them. Where it does not converge within ``NEWTON_STEPS``, or stops making progress
+(``PROGRESS_STEPS``: a cold straight line through a box, whose first subproblem's solution saturates the
+penalty over a long run of knots, one step per knot), the point it reached is still a candidate start. Multipliers follow OSQP (``y >= 0`` on a row
 held at its upper bound, ``y <= 0`` at its lower one).
 """
 
@@ -40,11 +40,14 @@ PROXIMAL = 1e-6
 #: dual regularisation of the KKT systems (refined away: :data:`~planner_scp.scp.qp.kkt.REFINEMENT_STEPS`)
 REGULARISATION = 1e-9
 #: most dual active-set steps of one start
-NEWTON_STEPS = 60
-#: a start whose largest violation is still above PROGRESS_SHARE of its first after PROGRESS_STEPS
-#: steps is given up (where it converges, the violation falls by a factor of ten within a few steps)
-PROGRESS_STEPS = 15
-PROGRESS_SHARE = 0.25
+NEWTON_STEPS = 200
+#: a start is given up when the least violation of a window of PROGRESS_STEPS steps is above
+#: PROGRESS_SHARE of the least of the window before (the first window: of the first violation). Where it
+#: converges the violation falls window by window, though not step by step: fixing one knot of a run
+#: along a box uncovers the next (a single-step test gave up on such starts); where it does not (a cold
+#: line through a box whose run of knots the penalty saturates) it saws up and down at one level
+PROGRESS_STEPS = 20
+PROGRESS_SHARE = 0.7
 #: previous multipliers smaller than this (relative to the largest) do not mark a row as active
 HINT_TOL = 1e-3
 
@@ -218,15 +221,19 @@ def newton_start(layout: QPLayout, values: QPValues, z0: np.ndarray, tol: Tolera
         if not wrong.size:
             break
         das.side[wrong] = 0
-    steps, converged, first = 0, False, None
+    steps, converged = 0, False
+    window_least, last_least = np.inf, None  # least violation in this window of steps, and in the last one
     while steps < max_steps:
         nxt = das.pending or das.most_violated(tol)
         if nxt is None:
             converged = True
             break
-        first = das.violation if first is None else first
-        if steps >= PROGRESS_STEPS and das.violation > PROGRESS_SHARE * first:
-            break  # not on its way: a saturated run of knots, one step per knot (see the module docstring)
+        last_least = das.violation if last_least is None else last_least
+        window_least = min(window_least, das.violation)
+        if steps and steps % PROGRESS_STEPS == 0:
+            if window_least > PROGRESS_SHARE * last_least:
+                break  # not on its way: a saturated run of knots, one step per knot (see the module docstring)
+            last_least, window_least = window_least, das.violation
         steps += 1
         if not das.step(*nxt):
             break

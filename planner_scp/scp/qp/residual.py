@@ -14,6 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+#: a start whose :func:`kkt_residual` is at most this is one OSQP accepts at its first termination check:
+#: no other candidate can start ADMM better, so the subproblem computes none after it
+ACCEPTED = 1.0
+
 
 @dataclass(frozen=True)
 class Tolerance:

@@ -26,7 +26,7 @@ from planner_scp.scp.qp.assembly import constant_values, write_linearization, wr
 from planner_scp.scp.qp.interior_point import InteriorPointSolution, solve_interior_point
 from planner_scp.scp.qp.layout import layout_for
 from planner_scp.scp.qp.newton_start import NewtonStart, newton_start
-from planner_scp.scp.qp.residual import Tolerance, kkt_residual
+from planner_scp.scp.qp.residual import ACCEPTED, Tolerance, kkt_residual
 from planner_scp.scp.qp.workspace import OsqpWorkspace, QPSolution, QPStatus, map_status
 
 
@@ -74,7 +74,9 @@ class ConvexSubproblem:
         previous QP's multipliers, which the new linearisation has made stale), ``z`` with the
         multipliers of *this* QP at it (``"estimate"``, with ``estimate_duals``) and the Newton point
         of this QP from ``z`` and the previous multipliers (``"newton"``, with ``newton``); the one
-        with the smallest :func:`~planner_scp.scp.qp.residual.kkt_residual` starts ADMM.
+        with the smallest :func:`~planner_scp.scp.qp.residual.kkt_residual` starts ADMM. The Newton
+        point comes first: where OSQP would accept it at once (``residual.ACCEPTED``) the others are not
+        computed.
         """
         v = self.values
         write_linearization(v, self.problem, self.layout, self.scaling, lin, trust_region, penalty)
@@ -82,15 +84,16 @@ class ConvexSubproblem:
         if self._last_z is None or not (estimate_duals or newton):
             return "kept"
         z, y_last = self._last_z, self._last_y
-        a = sp.csr_matrix(self.matrix())
+        start = self.newton_start(z, y_last) if newton else None
+        if start is not None and start.residual <= ACCEPTED:
+            self.workspace.warm_start(start.z, start.y)
+            return "newton"
         candidates = [("kept", z, y_last)] if y_last is not None else []
         if estimate_duals:
             candidates.append(("estimate", z, self.estimate_duals(z)))
-        if newton:
-            start = self.newton_start(z, y_last)
-            if start is not None:
-                candidates.append(("newton", start.z, start.y))
-        kind, z0, y0 = self._best(a, candidates)
+        if start is not None:
+            candidates.append(("newton", start.z, start.y))
+        kind, z0, y0 = self._best(sp.csr_matrix(self.matrix()), candidates)
         if kind != "kept":
             self.workspace.warm_start(z0, y0)
         return kind
@@ -116,15 +119,18 @@ class ConvexSubproblem:
         many iterations rediscovering them even from the exact solution). ``"equality"``: with
         ``equality_start`` (and ``estimate_duals``), the QP's Newton point from the trajectory
         (:meth:`newton_start`), where its :func:`~planner_scp.scp.qp.residual.kkt_residual` is
-        smaller than the guess's: a near-solution guess keeps its own point.
+        smaller than the guess's: a near-solution guess keeps its own point, unless the Newton point is
+        one OSQP accepts at once (``residual.ACCEPTED``; the guess's multipliers are then not estimated).
         """
         z = self.variables_from(x, u)
+        start = self.newton_start(z) if equality_start and estimate_duals else None
+        if start is not None and start.residual <= ACCEPTED:
+            self.workspace.warm_start(start.z, start.y)
+            return "equality"
         y = self.estimate_duals(z) if estimate_duals else np.zeros(self.layout.n_rows)
         candidates = [("guess", z, y)]
-        if equality_start and estimate_duals:
-            start = self.newton_start(z)
-            if start is not None:
-                candidates.append(("equality", start.z, start.y))
+        if start is not None:
+            candidates.append(("equality", start.z, start.y))
         kind, z0, y0 = self._best(sp.csr_matrix(self.matrix()), candidates)
         self.workspace.warm_start(z0, y0)
         return kind
