@@ -9,7 +9,9 @@ Per problem, one after the other in one process (the first plan of the process i
   ``cold_clarabel``: cold with the interior-point fallback (``osqp_fallback: clarabel`` after
   ``osqp_max_iter: 250`` ADMM iterations, ``planner_scp.scp.qp.interior_point``); *solved*
   means status ``solved`` AND the independent ``planner_scp.core.feasibility.check`` of the trajectory
-  passes; plan time is the result's ``solve_time_s`` (what the choreographer's 10 s deadline bounds);
+  passes; plan time is the result's ``solve_time_s`` (what the choreographer's 10 s deadline bounds),
+  the median of ``--repeats`` plans (3; the rows interleaved), since single plans of 0.1 s read up to
+  twice that on this machine;
 * IPOPT (``bench/ipopt_peer.py``, same discretisation, cold guess): status, cost, the solver call's wall time.
 
 Headline figures (the bar of issue 21): every GuSTO plan solved and feasible, the longest plan time per
@@ -69,6 +71,17 @@ def gusto_row(problem, start: str, config: GustoConfig) -> dict:
             "fallback_solves": sum(h.qp_solver != "osqp" for h in res.history)}
 
 
+def median_run(runs: list[dict]) -> dict:
+    """One row from repeated plans of the same problem and start: the first plan's record with the median
+    plan time (and every plan's time); ``repeatable`` says whether all plans took the same iterations."""
+    out = dict(runs[0])
+    times = [r["plan_time_s"] for r in runs]
+    out["plan_time_s"] = float(np.median(times))
+    out["plan_times_s"] = times
+    out["repeatable"] = all(r["qp_iterations_per_scp"] == runs[0]["qp_iterations_per_scp"] for r in runs)
+    return out
+
+
 def ipopt_row(problem) -> dict:
     import ipopt_peer
 
@@ -124,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-ipopt", action="store_true", help="GuSTO only")
     parser.add_argument("--only", default=None, help="comma-separated problem names")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="plans per GuSTO row; the row's plan time is their median (IPOPT runs once)")
     parser.add_argument("-o", "--out", default=str(OUT))
     args = parser.parse_args(argv)
     files = sorted(PROBLEMS.glob("*.yaml"))
@@ -134,14 +149,18 @@ def main(argv: list[str] | None = None) -> int:
     plan(load_problem(files[0]), config, provider("auto"))  # warm-up: imports, torch, the model, the OOD detector
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=REPO,
                             check=False).stdout.strip()
-    doc = {"meta": {"commit": commit, "machine": platform.platform(), "cpus": os.cpu_count(),
+    doc = {"meta": {"commit": commit, "machine": platform.platform(), "cpus": os.cpu_count(), "repeats": args.repeats,
                     "load_average_start": os.getloadavg(), "started": time.strftime("%Y-%m-%d %H:%M:%S")},
            "rows": []}
     for f in files:
         problem = load_problem(f)
         row = {"problem": f.stem, "num_knots": problem.num_knots, "horizon_s": problem.horizon_s}
-        for name, (start, _) in ROWS.items():
-            row[name] = gusto_row(problem, start, configs[name])
+        runs: dict[str, list[dict]] = {name: [] for name in ROWS}
+        for _ in range(args.repeats):  # the rows interleaved, so that a slow spell of the machine hits them alike
+            for name, (start, _) in ROWS.items():
+                runs[name].append(gusto_row(problem, start, configs[name]))
+        for name in ROWS:
+            row[name] = median_run(runs[name])
         if not args.no_ipopt:
             row["ipopt"] = ipopt_row(problem)
         doc["rows"].append(row)

@@ -37,7 +37,8 @@ becomes the next reference (not for rejected or final candidates).
 
 Where ADMM starts each QP is chosen among candidates by how far each is from the QP's KKT conditions
 in OSQP's own terms (:mod:`planner_scp.scp.qp.residual`), so a better guess never starts the solver
-worse. The first QP: the guess with the multipliers that make it closest to stationary
+worse (a Newton point OSQP accepts at once ends the search: no start does better than its first
+check). The first QP: the guess with the multipliers that make it closest to stationary
 (:mod:`planner_scp.scp.qp.duals`; ``dual_warm_start``) or, with ``equality_start``, the QP's Newton
 point from the guess (:mod:`planner_scp.scp.qp.newton_start`: its solution by dual active-set steps).
 After an accepted step: OSQP's own iterate, the last solution with multipliers re-estimated for the

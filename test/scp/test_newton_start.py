@@ -13,7 +13,7 @@ from planner_scp.guesses.cold import cold_guess
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
 from planner_scp.scp.linearization import linearize
-from planner_scp.scp.qp.newton_start import PROGRESS_STEPS, PROXIMAL, REGULARISATION
+from planner_scp.scp.qp.newton_start import NEWTON_STEPS, PROGRESS_STEPS, PROXIMAL, REGULARISATION
 from planner_scp.scp.qp.subproblem import ConvexSubproblem
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -80,6 +80,20 @@ def test_at_the_flight_grid_a_cold_line_through_a_box_reaches_the_first_qps_solu
     assert _admm_iterations_from(qp, start.z, start.y) == OSQP_CHECK_INTERVAL
 
 
+def test_a_cold_line_through_two_boxes_is_given_up_before_the_step_limit(iss):
+    """At N = 1260 the straight line crosses two boxes: the dual steps fix the knots inside them one by
+    one and the violation falls only slowly (not within NEWTON_STEPS); the progress test gives the start
+    up early, and the point it reached is still a candidate."""
+    problem = make_problem(iss, [10.8, -9.0, 4.8], [11.0, -5.0, 4.9], q1=[0, 0, 0.3826834, 0.9238795],
+                           obstacles=[([10.7, -8.0, 4.6], [11.1, -7.6, 5.0]), ([10.75, -6.5, 4.7], [11.2, -6.1, 5.1])],
+                           num_knots=1260)
+    qp, z = _subproblem(problem, cold_guess(problem))
+    start = qp.newton_start(z)
+    assert start is not None and not start.converged
+    assert 2 * PROGRESS_STEPS <= start.steps < NEWTON_STEPS
+    assert np.all(np.isfinite(start.z)) and np.isfinite(start.residual)
+
+
 @pytest.mark.parametrize("name", ["iss_rotation", "iss_obstacle"])
 def test_at_the_solution_with_its_multipliers_the_newton_start_stays_there(name, request):
     problem = request.getfixturevalue(name)
@@ -112,7 +126,8 @@ def test_a_non_finite_point_gets_no_newton_start_and_the_guess_starts(iss_rotati
 
 def test_the_start_nearest_the_kkt_conditions_is_taken(iss_rotation):
     """From the cold guess the Newton point wins; from the converged solution (a guess that is already a
-    KKT point of its own linearisation) the guess keeps its point and the plan stops after one QP."""
+    KKT point of its own linearisation) the first QP starts at a point OSQP accepts at once (the
+    solution or its Newton point, the QP's solution) and the plan stops after one QP."""
     qp, _ = _subproblem(iss_rotation, cold_guess(iss_rotation))
     cold = cold_guess(iss_rotation)
     assert qp.warm_start_from(cold.x, cold.u, equality_start=True) == "equality"
@@ -133,7 +148,7 @@ class _CountingEstimates(ConvexSubproblem):
 
 
 def test_a_newton_point_osqp_accepts_spares_the_other_candidates(iss_obstacle):
-    """Where the Newton point is one OSQP accepts at once, no other start could do better: the guess's
+    """Where the Newton point is one OSQP accepts at once (ADMM stops at its first check from it), the
     multipliers are not estimated, at the first QP or a restart."""
     cfg, guess = GustoConfig(), cold_guess(iss_obstacle)
     qp = _CountingEstimates(iss_obstacle, linearize(iss_obstacle, guess.x, guess.u), cfg.trust_region_init,
@@ -144,7 +159,7 @@ def test_a_newton_point_osqp_accepts_spares_the_other_candidates(iss_obstacle):
     assert qp.update(linearize(iss_obstacle, sol.x, sol.u), cfg.trust_region_init, cfg.penalty_init,
                      estimate_duals=True, newton=True) == "newton"
     assert qp.estimates == 0
-    assert qp.warm_start_from(guess.x, guess.u, equality_start=False) == "guess"  # no Newton point: estimated
+    qp.warm_start_from(guess.x, guess.u, equality_start=False)  # no Newton point: the guess's are estimated
     assert qp.estimates == 1
 
 

@@ -41,11 +41,12 @@ PROXIMAL = 1e-6
 REGULARISATION = 1e-9
 #: most dual active-set steps of one start
 NEWTON_STEPS = 200
-#: a start is given up when the least violation of a window of PROGRESS_STEPS steps is above
-#: PROGRESS_SHARE of the least of the window before (the first window: of the first violation). Where it
-#: converges the violation falls window by window, though not step by step: fixing one knot of a run
-#: along a box uncovers the next (a single-step test gave up on such starts); where it does not (a cold
-#: line through a box whose run of knots the penalty saturates) it saws up and down at one level
+#: a start is given up when the least violation of a window of PROGRESS_STEPS measured violations (the
+#: steps that pick a new row) is above PROGRESS_SHARE of the least of the window before (the first
+#: window: of the first violation). Where it converges the violation falls window by window, though
+#: not step by step: fixing one knot of a run along a box uncovers the next (a single-step test gave
+#: up on such starts); a cold line through boxes whose run of knots the penalty saturates falls so
+#: slowly that ADMM from the point reached is the cheaper way on
 PROGRESS_STEPS = 20
 PROGRESS_SHARE = 0.7
 #: previous multipliers smaller than this (relative to the largest) do not mark a row as active
@@ -221,19 +222,22 @@ def newton_start(layout: QPLayout, values: QPValues, z0: np.ndarray, tol: Tolera
         if not wrong.size:
             break
         das.side[wrong] = 0
-    steps, converged = 0, False
-    window_least, last_least = np.inf, None  # least violation in this window of steps, and in the last one
+    steps, converged, measured = 0, False, 0
+    window_least, last_least = np.inf, None  # least violation of this window, and of the last one
     while steps < max_steps:
-        nxt = das.pending or das.most_violated(tol)
-        if nxt is None:
-            converged = True
-            break
-        last_least = das.violation if last_least is None else last_least
-        window_least = min(window_least, das.violation)
-        if steps and steps % PROGRESS_STEPS == 0:
-            if window_least > PROGRESS_SHARE * last_least:
-                break  # not on its way: a saturated run of knots, one step per knot (see the module docstring)
-            last_least, window_least = window_least, das.violation
+        nxt = das.pending
+        if nxt is None:  # a step that raises a pending row's multiplier measures no violation
+            nxt = das.most_violated(tol)
+            if nxt is None:
+                converged = True
+                break
+            last_least = das.violation if last_least is None else last_least
+            window_least = min(window_least, das.violation)
+            measured += 1
+            if measured % PROGRESS_STEPS == 0:
+                if window_least > PROGRESS_SHARE * last_least:
+                    break  # not on its way: a saturated run of knots, one step per knot (module docstring)
+                last_least, window_least = window_least, np.inf
         steps += 1
         if not das.step(*nxt):
             break

@@ -4,7 +4,9 @@
 mismatch, each over the tolerance OSQP's termination test would grant it there, so 1 means "OSQP
 would accept this point as the solution". The subproblem uses it to choose among candidate starts
 (the guess with estimated multipliers, the Newton point, the last iterate): whichever is nearest to
-satisfying the QP's KKT conditions starts ADMM, so a better guess never starts the solver worse.
+satisfying the QP's KKT conditions starts ADMM, so a better guess never starts the solver worse. A
+Newton point at most ``ACCEPTED`` ends ADMM at its first termination check, as no start can do
+better, so the subproblem then skips the costly candidates (the multiplier estimates).
 """
 
 from __future__ import annotations

@@ -75,8 +75,9 @@ class ConvexSubproblem:
         multipliers of *this* QP at it (``"estimate"``, with ``estimate_duals``) and the Newton point
         of this QP from ``z`` and the previous multipliers (``"newton"``, with ``newton``); the one
         with the smallest :func:`~planner_scp.scp.qp.residual.kkt_residual` starts ADMM. The Newton
-        point comes first: where OSQP would accept it at once (``residual.ACCEPTED``) the others are not
-        computed.
+        point comes first: where OSQP would accept it at once (``residual.ACCEPTED``) the multipliers
+        are not re-estimated (a sparse factorisation; OSQP's iterate, which costs nothing to score, is
+        still a candidate).
         """
         v = self.values
         write_linearization(v, self.problem, self.layout, self.scaling, lin, trust_region, penalty)
@@ -85,11 +86,8 @@ class ConvexSubproblem:
             return "kept"
         z, y_last = self._last_z, self._last_y
         start = self.newton_start(z, y_last) if newton else None
-        if start is not None and start.residual <= ACCEPTED:
-            self.workspace.warm_start(start.z, start.y)
-            return "newton"
         candidates = [("kept", z, y_last)] if y_last is not None else []
-        if estimate_duals:
+        if estimate_duals and not (start is not None and start.residual <= ACCEPTED):
             candidates.append(("estimate", z, self.estimate_duals(z)))
         if start is not None:
             candidates.append(("newton", start.z, start.y))
