@@ -180,6 +180,13 @@ class _Candidate:
     psi: np.ndarray | None = None  # the true discrete map at the candidate (when rho was computed)
 
 
+def _subproblem(problem: PlanProblem, cfg: GustoConfig, lin: Linearization, delta: float, omega: float,
+                trust_rows: bool, deadline: float) -> ConvexSubproblem:
+    """The plan's convex subproblem about ``lin`` with the configuration's OSQP settings and fallback."""
+    return ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables,
+                            trust_rows=trust_rows, fallback=cfg.osqp_fallback, deadline=deadline)
+
+
 def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
            deadline: float = math.inf) -> tuple[ConvexSubproblem, _LoopState]:
     """The reference from the guess, the first subproblem and its warm start (the state's ``qp_start``)."""
@@ -188,8 +195,7 @@ def _start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory,
     u_ref = guess.u.copy()
     delta, omega = cfg.trust_region_init, cfg.penalty_init
     lin = linearize(problem, x_ref, u_ref)
-    qp = ConvexSubproblem(problem, lin, delta, omega, cfg.osqp_settings(), cfg.scale_variables,
-                          trust_rows=not cfg.lazy_trust_region, fallback=cfg.osqp_fallback, deadline=deadline)
+    qp = _subproblem(problem, cfg, lin, delta, omega, not cfg.lazy_trust_region, deadline)
     equality = cfg.equality_start and problem.num_knots <= cfg.equality_start_max_knots
     first_start = qp.warm_start_from(x_ref, u_ref, estimate_duals=cfg.dual_warm_start, equality_start=equality)
     qp_time = qp.take_osqp_time()
@@ -316,8 +322,7 @@ def _outside_trust_region(problem: PlanProblem, st: _LoopState, sol: QPSolution,
 def _with_trust_rows(problem: PlanProblem, cfg: GustoConfig, st: _LoopState, sol: QPSolution,
                      deadline: float) -> ConvexSubproblem:
     """The subproblem with its trust-region rows, about the current reference, warm-started from ``sol``."""
-    qp = ConvexSubproblem(problem, st.lin, st.delta, st.omega, cfg.osqp_settings(), cfg.scale_variables,
-                          trust_rows=True, fallback=cfg.osqp_fallback, deadline=deadline)
+    qp = _subproblem(problem, cfg, st.lin, st.delta, st.omega, True, deadline)
     if st.eps != (cfg.osqp_eps_abs, cfg.osqp_eps_rel):
         qp.set_tolerance(*st.eps)
     st.qp_start = qp.warm_start_from(sol.x, sol.u, estimate_duals=cfg.dual_warm_start,
