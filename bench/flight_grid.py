@@ -141,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="plans per GuSTO row; the row's plan time is their median (IPOPT runs once)")
     parser.add_argument("-o", "--out", default=str(OUT))
     args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error(f"--repeats: must be at least 1, got {args.repeats}")
     files = sorted(PROBLEMS.glob("*.yaml"))
     if args.only:
         files = [f for f in files if f.stem in args.only.split(",")]
