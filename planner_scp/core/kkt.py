@@ -16,22 +16,37 @@ import scipy.sparse.linalg as spla
 
 
 class _QdldlFactor:
-    """QDLDL's factorisation with ``solve(vector)`` (SuperLU's interface)."""
+    """QDLDL's factorisation with ``solve(vector)`` (SuperLU's interface); ``solver``: one of the same
+    pattern to refactorise numerically (its ordering and symbolic factorisation are kept)."""
 
-    def __init__(self, upper: sp.csc_matrix) -> None:
-        self._solver = qdldl.Solver(upper)
+    def __init__(self, upper: sp.csc_matrix, solver: qdldl.Solver | None = None) -> None:
+        if solver is None:
+            solver = qdldl.Solver(upper)
+        else:
+            solver.update(upper)
+        self._solver = solver
+        self.pattern = (upper.indptr, upper.indices)
+
+    def same_pattern(self, upper: sp.csc_matrix) -> bool:
+        indptr, indices = self.pattern
+        return np.array_equal(indptr, upper.indptr) and np.array_equal(indices, upper.indices)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         return self._solver.solve(np.ascontiguousarray(rhs, dtype=float))
 
 
 def factorise(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: float,
-              matrix: sp.csc_matrix | None = None):
+              matrix: sp.csc_matrix | None = None, like: _QdldlFactor | None = None):
     """An LDL^T (QDLDL) or, where that fails, an LU (SuperLU) factorisation of the KKT matrix
     ``[[diag(h), A^T], [A, -reg I]]`` (``matrix``: that matrix, when the caller has built it); raises
-    RuntimeError if it is singular."""
+    RuntimeError if it is singular. ``like``: a QDLDL factorisation whose ordering and symbolic
+    factorisation are reused where the pattern is the same (QDLDL's AMD ordering is most of a
+    factorisation's time); it is refactorised in place."""
+    upper = kkt_upper(hessian_diag, a_held, regularisation)
     try:
-        return _QdldlFactor(kkt_upper(hessian_diag, a_held, regularisation))
+        if like is not None and like.same_pattern(upper):
+            return _QdldlFactor(upper, like._solver)
+        return _QdldlFactor(upper)
     except (ValueError, RuntimeError):
         return spla.splu(matrix if matrix is not None else kkt_matrix(hessian_diag, a_held, regularisation))
 

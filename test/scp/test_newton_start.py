@@ -13,11 +13,13 @@ from planner_scp.guesses.cold import cold_guess
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
 from planner_scp.scp.linearization import linearize
-from planner_scp.scp.qp.newton_start import NEWTON_STEPS, PROGRESS_STEPS, PROXIMAL, REGULARISATION
+from planner_scp.scp.qp.newton_start import NEWTON_STEPS, PROGRESS_STEPS, PROXIMAL, REGULARISATION, newton_start
 from planner_scp.scp.qp.subproblem import ConvexSubproblem
+from planner_scp.scp.qp.workspace import CONFIRM_ITERATIONS, OsqpWorkspace
 
 ROOT = Path(__file__).resolve().parents[2]
 OSQP_CHECK_INTERVAL = 25  # OSQP's default check_termination: its first look at the residuals
+CONFIRMED = 1  # a start the subproblem knows OSQP accepts is confirmed after one (checked) ADMM iteration
 
 
 @pytest.fixture
@@ -114,7 +116,7 @@ def test_a_restart_after_an_accepted_step_is_the_new_qps_solution(iss_obstacle):
     kind = qp.update(linearize(iss_obstacle, sol.x, sol.u), cfg.trust_region_init, cfg.penalty_init,
                      estimate_duals=True, newton=True)
     assert kind == "newton"
-    assert qp.solve().iterations == OSQP_CHECK_INTERVAL
+    assert qp.solve().iterations == CONFIRMED
 
 
 def test_a_non_finite_point_gets_no_newton_start_and_the_guess_starts(iss_rotation):
@@ -133,7 +135,7 @@ def test_the_start_nearest_the_kkt_conditions_is_taken(iss_rotation):
     assert qp.warm_start_from(cold.x, cold.u, equality_start=True) == "equality"
     solved = plan(iss_rotation)
     again = plan(iss_rotation, initial_guess=solved.trajectory)
-    assert again.solved and again.scp_iterations == 1 and again.qp_iterations == OSQP_CHECK_INTERVAL
+    assert again.solved and again.scp_iterations == 1 and again.qp_iterations == CONFIRMED
     assert abs(again.cost - solved.cost) <= 1e-3 * solved.cost
 
 
@@ -155,7 +157,7 @@ def test_a_newton_point_osqp_accepts_spares_the_other_candidates(iss_obstacle):
                             cfg.penalty_init, cfg.osqp_settings())
     assert qp.warm_start_from(guess.x, guess.u, equality_start=True) == "equality"
     sol = qp.solve()
-    assert sol.iterations == OSQP_CHECK_INTERVAL
+    assert sol.iterations == CONFIRMED
     assert qp.update(linearize(iss_obstacle, sol.x, sol.u), cfg.trust_region_init, cfg.penalty_init,
                      estimate_duals=True, newton=True) == "newton"
     assert qp.estimates == 0
@@ -209,3 +211,43 @@ def test_lazy_trust_region_gives_the_plan_the_trust_region_rows_give(iss_obstacl
     small = plan(iss_rotation, GustoConfig(trust_region_init=0.05))
     assert any(h.reason == "trust_region" for h in plan(iss_rotation, GustoConfig(
         trust_region_init=0.05, lazy_trust_region=False)).history) or small.history[0].step <= 0.05 * 1.01
+
+
+def test_a_restart_reuses_the_last_qps_factorisation_and_finds_the_same_start(iss_obstacle):
+    """The next QP's Newton start factorises over a row set the last one kept (numerically only: QDLDL's
+    ordering is reused) and reaches the same point as a start that factorises everything afresh."""
+    guess = cold_guess(iss_obstacle)
+    qp, _ = _subproblem(iss_obstacle, guess)
+    qp.warm_start_from(guess.x, guess.u, equality_start=True)
+    sol = qp.solve()
+    assert qp.kept_factors.reused == 0
+    cfg = GustoConfig()
+    qp.update(linearize(iss_obstacle, sol.x, sol.u), cfg.trust_region_init, cfg.penalty_init,
+              estimate_duals=True, newton=True)
+    assert qp.kept_factors.reused >= 1
+    z, y = qp._last_z, qp._last_y
+    reusing = newton_start(qp.layout, qp.values, z, qp.tolerance, y, kept=qp.kept_factors)
+    afresh = newton_start(qp.layout, qp.values, z, qp.tolerance, y)
+    assert reusing.converged and afresh.converged and reusing.steps == afresh.steps
+    assert np.max(np.abs(reusing.z - afresh.z)) <= 1e-9 and np.max(np.abs(reusing.y - afresh.y)) <= 1e-6
+
+
+def test_a_confirming_solve_from_a_poor_start_goes_on_to_the_solution_under_the_configured_settings(iss_obstacle):
+    """``confirm`` checks every iteration for CONFIRM_ITERATIONS; where the start is no solution ADMM goes
+    on from its iterate to the same solution, and the configured settings are back afterwards."""
+    qp, _ = _subproblem(iss_obstacle, cold_guess(iss_obstacle))
+    v, settings = qp.values, GustoConfig(osqp_max_iter=4000).osqp_settings()
+    plain, confirming = (OsqpWorkspace(v.P, v.q, qp.matrix(), v.l, v.u, settings) for _ in range(2))
+    res, used = plain.solve()
+    res_c, used_c = confirming.solve(confirm=True)
+    assert res.info.status == res_c.info.status == "solved"
+    assert used > CONFIRM_ITERATIONS and used_c > CONFIRM_ITERATIONS
+    assert abs(res_c.info.obj_val - res.info.obj_val) <= 1e-3 * abs(res.info.obj_val)  # (states the cost leaves free
+    # may differ: the QP's solution is unique only in the controls)
+    st = confirming.solver.settings
+    assert (st.check_termination, bool(st.polishing), st.max_iter) == (OSQP_CHECK_INTERVAL, settings["polishing"],
+                                                                       settings["max_iter"])
+    start = qp.newton_start(qp.variables_from(cold_guess(iss_obstacle).x, cold_guess(iss_obstacle).u))
+    assert start.residual <= 1.0
+    confirming.warm_start(start.z, start.y)  # from a start OSQP accepts: one checked iteration
+    assert confirming.solve(confirm=True)[1] == CONFIRMED

@@ -3,6 +3,8 @@ quasi-definite matrices and their LDL^T factorisation are :mod:`planner_scp.core
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -16,6 +18,57 @@ REFINEMENT_STEPS = 3
 #: a held-row set that differs from the factorised one in more rows than this is factorised afresh
 #: (each differing row costs one pair of triangular solves; a factorisation costs a few tens of them)
 KKT_BORDER_MAX = 24
+#: a row set is factorised as a kept set (:class:`KeptFactors`) it differs from in at most this many rows,
+#: bordered by the difference (half the border: the steps that follow need room)
+KEPT_REUSE_MAX = KKT_BORDER_MAX // 2
+#: factorised row sets one plan keeps
+KEPT_FACTORS = 8
+
+
+class KeptFactors:
+    """The row sets one plan's Newton starts have factorised, with their QDLDL factorisations.
+
+    The next QP's systems have new values over the same constraint pattern, and a restart's working set
+    is near the last QP's; a system over a kept row set is refactorised numerically only, reusing QDLDL's
+    ordering and symbolic factorisation (most of a factorisation's time). Least recently used sets go
+    beyond ``KEPT_FACTORS``.
+    """
+
+    def __init__(self, size: int = KEPT_FACTORS) -> None:
+        self.size = size
+        self.reused = 0  # factorisations that reused a kept set's ordering
+        self._kept: OrderedDict[bytes, tuple[np.ndarray, np.ndarray, object]] = OrderedDict()
+
+    def nearest(self, rows: np.ndarray, n_rows: int) -> tuple[np.ndarray | None, int]:
+        """The kept row set that differs least from ``rows`` (of ``n_rows``) and by how many rows."""
+        mask = np.zeros(n_rows, dtype=bool)
+        mask[rows] = True
+        best, distance = None, n_rows + 1
+        for kept_rows, kept_mask, _ in self._kept.values():
+            if kept_mask.size == n_rows:
+                d = int(np.count_nonzero(kept_mask != mask))
+                if d < distance:
+                    best, distance = kept_rows, d
+        return best, distance
+
+    def factor_of(self, rows: np.ndarray):
+        """The kept factorisation of exactly ``rows`` (to refactorise in place), or None."""
+        entry = self._kept.get(rows.tobytes())
+        if entry is None:
+            return None
+        self._kept.move_to_end(rows.tobytes())
+        self.reused += 1
+        return entry[2]
+
+    def keep(self, rows: np.ndarray, n_rows: int, factor: object) -> None:
+        if not hasattr(factor, "same_pattern"):  # a SuperLU fallback has nothing to reuse
+            return
+        mask = np.zeros(n_rows, dtype=bool)
+        mask[rows] = True
+        self._kept[rows.tobytes()] = (rows.copy(), mask, factor)
+        self._kept.move_to_end(rows.tobytes())
+        while len(self._kept) > self.size:
+            self._kept.popitem(last=False)
 
 
 class HeldRowKKT:
@@ -28,19 +81,31 @@ class HeldRowKKT:
     its multiplier at zero (exactly the smaller system), solved through the dense Schur complement of
     the border, then refined towards the unregularised system (``REFINEMENT_STEPS``; the proximal
     weight makes these systems ill-conditioned). A set more than ``KKT_BORDER_MAX`` rows from the
-    factorised one is factorised afresh.
+    factorised one is factorised afresh, or as the nearest set ``kept`` (:class:`KeptFactors`) where
+    that is within ``KEPT_REUSE_MAX`` rows.
     """
 
-    def __init__(self, hessian: np.ndarray, a: sp.csr_matrix, regularisation: float) -> None:
+    def __init__(self, hessian: np.ndarray, a: sp.csr_matrix, regularisation: float,
+                 kept: KeptFactors | None = None) -> None:
         self.hessian, self.a, self.reg = hessian, a, regularisation
         self.n = a.shape[1]
         self.base: np.ndarray | None = None
+        self.kept = kept
 
     def _factorise(self, rows: np.ndarray) -> None:
+        """Factorise the system over ``rows``, or over the nearest kept set (then bordered to ``rows``)."""
+        m = self.a.shape[0]
+        if self.kept is not None:
+            near, distance = self.kept.nearest(rows, m)
+            if near is not None and distance <= KEPT_REUSE_MAX:
+                rows = near
         self.base = rows
         held = self.a[rows]
         self.matrix = kkt_matrix(self.hessian, held, self.reg)
-        self.lu = factorise(self.hessian, held, self.reg, self.matrix)
+        like = self.kept.factor_of(rows) if self.kept is not None else None
+        self.lu = factorise(self.hessian, held, self.reg, self.matrix, like=like)
+        if self.kept is not None:
+            self.kept.keep(rows, m, self.lu)
         self.position = np.full(self.a.shape[0], -1)
         self.position[rows] = np.arange(rows.size)
         self._solved: dict[tuple[str, int], np.ndarray] = {}
@@ -83,8 +148,9 @@ class HeldRowKKT:
             dropped = np.setdiff1d(self.base, rows, assume_unique=True)
         if self.base is None or added.size + dropped.size > KKT_BORDER_MAX:
             self._factorise(rows)
-            added = dropped = rows[:0]
-            in_base = np.ones(rows.size, dtype=bool)
+            in_base = self.position[rows] >= 0
+            added = rows[~in_base]
+            dropped = np.setdiff1d(self.base, rows, assume_unique=True)
         n, m0 = self.n, self.base.size
         r0 = np.zeros(n + m0)
         r0[:n] = r_primal

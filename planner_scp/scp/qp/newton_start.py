@@ -30,7 +30,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from planner_scp.scp.qp.assembly import QPValues
-from planner_scp.scp.qp.kkt import REFINEMENT_STEPS, HeldRowKKT
+from planner_scp.scp.qp.kkt import REFINEMENT_STEPS, HeldRowKKT, KeptFactors
 from planner_scp.scp.qp.layout import QPLayout
 from planner_scp.scp.qp.residual import Tolerance, kkt_residual
 
@@ -71,10 +71,10 @@ class DualActiveSet:
     """
 
     def __init__(self, a: sp.csr_matrix, hessian: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 z0: np.ndarray, proximal: float, regularisation: float) -> None:
+                 z0: np.ndarray, proximal: float, regularisation: float, kept: KeptFactors | None = None) -> None:
         self.a, self.lo, self.hi = a, lo, hi
         self.r_primal = proximal * z0 - q
-        self.system = HeldRowKKT(hessian, a, regularisation)
+        self.system = HeldRowKKT(hessian, a, regularisation, kept)
         equality = (hi - lo) <= 1e-12 * (1.0 + np.abs(lo))
         self.side = np.where(equality, 2, 0).astype(np.int8)
         self.z = np.array(z0, dtype=float)
@@ -145,7 +145,7 @@ class DualActiveSet:
         (then that row is dropped and ``p`` stays pending). False if no step is possible."""
         a_p = self.a[p].toarray().ravel()
         rows = self.held()
-        out = self._solve(-sign * a_p, np.zeros(rows.size), refinement=1)  # a direction: the point is re-solved
+        out = self._solve(-sign * a_p, np.zeros(rows.size), refinement=0)  # a direction, unrefined: the point is re-solved
         if out is None:
             return False
         dz, dy = out
@@ -191,15 +191,17 @@ class NewtonStart:
 
 
 def newton_start(layout: QPLayout, values: QPValues, z0: np.ndarray, tol: Tolerance,
-                 hint: np.ndarray | None = None, max_steps: int = NEWTON_STEPS) -> NewtonStart | None:
+                 hint: np.ndarray | None = None, max_steps: int = NEWTON_STEPS,
+                 kept: KeptFactors | None = None, a: sp.csr_matrix | None = None) -> NewtonStart | None:
     """The QP's solution by dual active-set steps from ``z0`` (scaled) and the working set the multipliers
     ``hint`` mark (see the module docstring); None if ``z0`` is not finite or the first working set is
-    singular."""
+    singular. ``kept``: the plan's factorised row sets, reused by this start and kept for the next; ``a``:
+    the constraint matrix in CSR, where the caller has it."""
     if not np.all(np.isfinite(z0)):
         return None
-    a = sp.csr_matrix(layout.matrix(values.vals))
+    a = sp.csr_matrix(layout.matrix(values.vals)) if a is None else a
     lo, hi = values.l, values.u
-    das = DualActiveSet(a, values.P.diagonal() + PROXIMAL, values.q, lo, hi, z0, PROXIMAL, REGULARISATION)
+    das = DualActiveSet(a, values.P.diagonal() + PROXIMAL, values.q, lo, hi, z0, PROXIMAL, REGULARISATION, kept)
     slack = layout.slack_rows
     das.side[slack] = -1  # slacks at zero
     if hint is not None and np.any(hint):

@@ -24,10 +24,11 @@ from planner_scp.scp.linearization import Linearization
 from planner_scp.scp.qp import duals
 from planner_scp.scp.qp.assembly import constant_values, write_linearization, write_weights
 from planner_scp.scp.qp.interior_point import InteriorPointSolution, solve_interior_point
+from planner_scp.scp.qp.kkt import KeptFactors
 from planner_scp.scp.qp.layout import layout_for
 from planner_scp.scp.qp.newton_start import NewtonStart, newton_start
 from planner_scp.scp.qp.residual import ACCEPTED, Tolerance, kkt_residual
-from planner_scp.scp.qp.workspace import OsqpWorkspace, QPSolution, QPStatus, map_status
+from planner_scp.scp.qp.workspace import CONFIRM_ITERATIONS, OsqpWorkspace, QPSolution, QPStatus, map_status
 
 
 class ConvexSubproblem:
@@ -48,9 +49,12 @@ class ConvexSubproblem:
         self.tolerance = Tolerance(osqp_settings["eps_abs"], osqp_settings["eps_rel"], osqp_settings["rho"])
         self._last_z: np.ndarray | None = None  # scaled solution of the last solve
         self._last_y: np.ndarray | None = None  # ...and its multipliers
+        #: the next solve's start where it meets OSQP's termination test (workspace.solve confirms it)
+        self._confirm: tuple[np.ndarray, np.ndarray] | None = None
         #: dual active-set steps of every Newton start computed for this plan (chosen or not), and their time
         self.newton_steps = 0
         self.newton_time_s = 0.0
+        self.kept_factors = KeptFactors()  # the Newton starts' factorised row sets, reused from QP to QP
 
     @property
     def cost_scale(self) -> float:
@@ -82,16 +86,18 @@ class ConvexSubproblem:
         v = self.values
         write_linearization(v, self.problem, self.layout, self.scaling, lin, trust_region, penalty)
         self.workspace.update(q=v.q, l=v.l, u=v.u, Ax=v.vals[self.layout.perm])
+        self._confirm = None
         if self._last_z is None or not (estimate_duals or newton):
             return "kept"
         z, y_last = self._last_z, self._last_y
-        start = self.newton_start(z, y_last) if newton else None
+        a = sp.csr_matrix(self.matrix())
+        start = self.newton_start(z, y_last, a) if newton else None
         candidates = [("kept", z, y_last)] if y_last is not None else []
         if estimate_duals and not (start is not None and start.residual <= ACCEPTED):
             candidates.append(("estimate", z, self.estimate_duals(z)))
         if start is not None:
-            candidates.append(("newton", start.z, start.y))
-        kind, z0, y0 = self._best(sp.csr_matrix(self.matrix()), candidates)
+            candidates.append(("newton", start.z, start.y, start.residual))
+        kind, z0, y0 = self._best(a, candidates)
         if kind != "kept":
             self.workspace.warm_start(z0, y0)
         return kind
@@ -121,15 +127,17 @@ class ConvexSubproblem:
         one OSQP accepts at once (``residual.ACCEPTED``; the guess's multipliers are then not estimated).
         """
         z = self.variables_from(x, u)
-        start = self.newton_start(z) if equality_start and estimate_duals else None
+        a = sp.csr_matrix(self.matrix())
+        start = self.newton_start(z, a=a) if equality_start and estimate_duals else None
         if start is not None and start.residual <= ACCEPTED:
             self.workspace.warm_start(start.z, start.y)
+            self._confirm = (start.z, start.y)
             return "equality"
         y = self.estimate_duals(z) if estimate_duals else np.zeros(self.layout.n_rows)
         candidates = [("guess", z, y)]
         if start is not None:
-            candidates.append(("equality", start.z, start.y))
-        kind, z0, y0 = self._best(sp.csr_matrix(self.matrix()), candidates)
+            candidates.append(("equality", start.z, start.y, start.residual))
+        kind, z0, y0 = self._best(a, candidates)
         self.workspace.warm_start(z0, y0)
         return kind
 
@@ -138,11 +146,15 @@ class ConvexSubproblem:
         v = self.values
         return kkt_residual(self.matrix() if a is None else a, v.P, v.q, v.l, v.u, z, y, self.tolerance)
 
-    def _best(self, a: sp.spmatrix, candidates: list[tuple[str, np.ndarray, np.ndarray]]
-              ) -> tuple[str, np.ndarray, np.ndarray]:
-        """The candidate start nearest to the QP's KKT conditions (the first one on a tie)."""
-        scores = [self.start_residual(z, y, a) for _, z, y in candidates]
-        return candidates[int(np.argmin(scores))]
+    def _best(self, a: sp.spmatrix, candidates: list[tuple]) -> tuple[str, np.ndarray, np.ndarray]:
+        """The candidate ``(kind, z, y)`` start nearest to the QP's KKT conditions (the first one on a tie;
+        a fourth entry is its residual, where already known); the next solve confirms it where OSQP would
+        accept it at once."""
+        scores = [c[3] if len(c) > 3 else self.start_residual(c[1], c[2], a) for c in candidates]
+        best = int(np.argmin(scores))
+        kind, z0, y0 = candidates[best][:3]
+        self._confirm = (z0, y0) if scores[best] <= ACCEPTED else None
+        return kind, z0, y0
 
     def variables_from(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The QP's (scaled) variable vector of a physical trajectory, slacks zero: the inverse of
@@ -157,11 +169,12 @@ class ConvexSubproblem:
         """:func:`planner_scp.scp.qp.duals.estimate_duals` for this QP."""
         return duals.estimate_duals(self.layout, self.values, z)
 
-    def newton_start(self, z: np.ndarray, hint: np.ndarray | None = None) -> NewtonStart | None:
+    def newton_start(self, z: np.ndarray, hint: np.ndarray | None = None,
+                     a: sp.csr_matrix | None = None) -> NewtonStart | None:
         """:func:`planner_scp.scp.qp.newton_start.newton_start` for this QP (its steps are counted in
-        ``newton_steps``)."""
+        ``newton_steps``; ``a``: the current constraint matrix in CSR, where the caller has it)."""
         t0 = time.perf_counter()
-        start = newton_start(self.layout, self.values, z, self.tolerance, hint)
+        start = newton_start(self.layout, self.values, z, self.tolerance, hint, kept=self.kept_factors, a=a)
         self.newton_time_s += time.perf_counter() - t0
         if start is not None:
             self.newton_steps += start.steps
@@ -173,11 +186,15 @@ class ConvexSubproblem:
         ``fallback``, a QP OSQP leaves at its iteration cap (unsolved, or solved only inaccurately) gets
         the interior-point solution instead of ADMM's last iterate (its time counts as the QP's; OSQP's
         iterations are still the count)."""
-        res = self.workspace.solve()
-        used = int(res.info.iter)
+        start, self._confirm = self._confirm, None
+        res, used = self.workspace.solve(confirm=start is not None)
         info = res.info
         status = map_status(info.status_val)
         z, y, objective, solver, fallback_iterations = res.x, res.y, float(info.obj_val), "osqp", 0
+        if start is not None and status == QPStatus.SOLVED and used <= CONFIRM_ITERATIONS:
+            # OSQP confirmed the start: the start itself is the solution polishing would have found
+            z, y = start
+            objective = float(0.5 * z @ (self.values.P @ z) + self.values.q @ z)
         if self.fallback and used >= self.workspace.max_iter and status in (QPStatus.MAX_ITERATIONS,
                                                                              QPStatus.SOLVED_INACCURATE):
             ip = self._interior_point()

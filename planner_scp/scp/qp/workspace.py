@@ -3,6 +3,12 @@
 OSQP 1.x: ``setup`` once, then ``update(q=, l=, u=, Ax=)`` with the same sparsity pattern,
 ``warm_start(x=, y=)``, ``solve(raise_error=False)``. The time of every call is accumulated until
 :meth:`OsqpWorkspace.take_time` reports it (with the next solve, or for the plan's set-up).
+
+A start that already meets OSQP's termination test is *confirmed* (:meth:`OsqpWorkspace.solve`
+with ``confirm``): OSQP checks termination after every iteration instead of every 25th, for at most
+``CONFIRM_ITERATIONS``, and does not polish (the start is already the active-set solution polishing
+would compute), so a QP the Newton start solved costs one ADMM iteration, not 25. A start it does
+not confirm goes on under the configured settings from where ADMM got to.
 """
 
 from __future__ import annotations
@@ -17,6 +23,9 @@ from typing import Any
 import numpy as np
 import osqp
 import scipy.sparse as sp
+
+#: most ADMM iterations, each checked, of a confirming solve before the configured settings take over
+CONFIRM_ITERATIONS = 25
 
 
 class QPStatus(IntEnum):
@@ -67,6 +76,9 @@ class OsqpWorkspace:
                  u: np.ndarray, settings: dict[str, Any]) -> None:
         self.pending_s = 0.0
         self.max_iter = int(settings.get("max_iter", 4000))  # OSQP's cap (its default where unset)
+        #: the settings a confirming solve changes, as configured
+        self._configured = {"check_termination": int(settings.get("check_termination", 25)),
+                            "polishing": bool(settings.get("polishing", False)), "max_iter": self.max_iter}
         with self.timed():
             self.solver = osqp.OSQP()
             self.solver.setup(P, q, A, l, u, **settings)
@@ -94,10 +106,28 @@ class OsqpWorkspace:
         """Termination tolerances for the next solves (the factorisation is kept)."""
         self.solver.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
 
-    def solve(self) -> Any:
-        """OSQP's result object of one solve."""
+    def solve(self, confirm: bool = False) -> tuple[Any, int]:
+        """OSQP's result object of one solve and the ADMM iterations it took; ``confirm``: the start
+        meets the termination test already (see the module docstring)."""
         with self.timed():
-            return self.solver.solve(raise_error=False)
+            if not confirm:
+                res = self.solver.solve(raise_error=False)
+                return res, int(res.info.iter)
+            self.solver.update_settings(check_termination=1, polishing=False,
+                                        max_iter=min(CONFIRM_ITERATIONS, self.max_iter))
+            try:
+                res = self.solver.solve(raise_error=False)
+            finally:
+                self.solver.update_settings(**self._configured)
+            used = int(res.info.iter)
+            if res.info.status_val == osqp.SolverStatus.OSQP_SOLVED or used >= self.max_iter:
+                return res, used
+            self.solver.update_settings(max_iter=self.max_iter - used)  # warm_starting: ADMM goes on from its iterate
+            try:
+                res = self.solver.solve(raise_error=False)
+            finally:
+                self.solver.update_settings(max_iter=self.max_iter)
+            return res, used + int(res.info.iter)
 
     def take_time(self) -> float:
         """Wall time inside OSQP since the last call (then reset to zero)."""
