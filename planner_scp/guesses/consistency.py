@@ -33,6 +33,8 @@ from planner_scp.core.trajectory import Trajectory
 
 #: Gauss-Newton steps (the dynamics are linear but for the attitude: two leave a defect of ~1e-10)
 ITERATIONS = 3
+#: a Gauss-Newton step leaving every constraint residual (scaled units) at most this is the last
+CONVERGED = 1e-12
 #: dual regularisation of the KKT systems, refined away
 REGULARISATION = 1e-10
 #: components a planar robot keeps at its plane's values, and the controls it does not have
@@ -95,6 +97,8 @@ def make_consistent(problem: PlanProblem, guess: Trajectory, iterations: int = I
     attitude = goal_attitude_error(problem, x_hat[-1, Q])
     goal_rows = left_matrix(conjugate(problem.goal.orientation))[:3]
     structure = _structure(N, problem.environment.planar)
+    factor = None  # the last step's factorisation: the next one has the same pattern (ordering reused)
+    step = None
     for _ in range(iterations):
         psi, Ad, Bd = discretize(x[:-1], u, problem.dt, problem.robot)
         C = structure.matrix(Ad, Bd, xs, us, goal_rows)
@@ -102,8 +106,10 @@ def make_consistent(problem: PlanProblem, guess: Trajectory, iterations: int = I
                attitude - goal_rows @ x[-1, Q]]
         if structure.planar:
             rhs.append(-(u[:, PLANAR_CONTROLS] / us[list(PLANAR_CONTROLS)]).ravel())
+        if step is not None and max(float(np.max(np.abs(r), initial=0.0)) for r in rhs) <= CONVERGED:
+            break  # consistent already (the dynamics are linear where the attitude is held)
         deviation = np.concatenate([((x[1:] - x_hat[1:]) / xs).ravel(), ((u - u_hat) / us).ravel()])
-        step = _least_change(C, deviation, np.concatenate(rhs))
+        step, factor = _least_change(C, deviation, np.concatenate(rhs), factor)
         x[1:] += step[:NX * N].reshape(N, NX) * xs
         u += step[NX * N:].reshape(N, NU) * us
     return Trajectory(t=problem.times, x=x, u=u)
@@ -179,15 +185,16 @@ class _Structure:
         return sp.csr_matrix((np.concatenate(vals), (self.rows, self.cols)), shape=(self.n_rows, self.n_vars))
 
 
-def _least_change(C: sp.csr_matrix, deviation: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """``argmin |deviation + d|^2`` subject to ``C d = rhs``: one quasi-definite KKT solve, refined."""
+def _least_change(C: sp.csr_matrix, deviation: np.ndarray, rhs: np.ndarray, like=None) -> tuple[np.ndarray, object]:
+    """``argmin |deviation + d|^2`` subject to ``C d = rhs``: one quasi-definite KKT solve, refined; and
+    its factorisation (``like``: one of the same pattern, refactorised in place)."""
     n = C.shape[1]
     K = kkt_matrix(np.ones(n), C, REGULARISATION)
     b = np.concatenate([-deviation, rhs])
-    factor = factorise(np.ones(n), C, REGULARISATION, K)
+    factor = factorise(np.ones(n), C, REGULARISATION, K, like=like if hasattr(like, "same_pattern") else None)
     sol = factor.solve(b)
     for _ in range(3):  # towards the unregularised system
         residual = b - K @ sol
         residual[n:] -= REGULARISATION * sol[n:]
         sol = sol + factor.solve(residual)
-    return sol[:n]
+    return sol[:n], factor
