@@ -20,6 +20,7 @@ class _QdldlFactor:
     pattern to refactorise numerically (its ordering and symbolic factorisation are kept)."""
 
     def __init__(self, upper: sp.csc_matrix, solver: qdldl.Solver | None = None) -> None:
+        self.refactorised = solver is not None  # numerically, with the ordering of ``solver``
         if solver is None:
             solver = qdldl.Solver(upper)
         else:

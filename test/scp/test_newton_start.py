@@ -13,7 +13,14 @@ from planner_scp.guesses.cold import cold_guess
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.gusto import plan
 from planner_scp.scp.linearization import linearize
-from planner_scp.scp.qp.newton_start import NEWTON_STEPS, PROGRESS_STEPS, PROXIMAL, REGULARISATION, newton_start
+from planner_scp.scp.qp.newton_start import (
+    NEWTON_STEPS,
+    PROGRESS_STEPS,
+    PROXIMAL,
+    REGULARISATION,
+    DualActiveSet,
+    newton_start,
+)
 from planner_scp.scp.qp.subproblem import ConvexSubproblem
 from planner_scp.scp.qp.workspace import CONFIRM_ITERATIONS, OsqpWorkspace
 
@@ -113,10 +120,19 @@ def test_a_restart_after_an_accepted_step_is_the_new_qps_solution(iss_obstacle):
     qp.warm_start_from(cold_guess(iss_obstacle).x, cold_guess(iss_obstacle).u, equality_start=True)
     sol = qp.solve()
     cfg = GustoConfig()
+    z_last, y_last = qp._last_z, qp._last_y
     kind = qp.update(linearize(iss_obstacle, sol.x, sol.u), cfg.trust_region_init, cfg.penalty_init,
                      estimate_duals=True, newton=True)
     assert kind == "newton"
-    assert qp.solve().iterations == CONFIRMED
+    start = newton_start(qp.layout, qp.values, z_last, qp.tolerance, y_last)
+    assert start.converged
+    again = qp.solve()
+    assert again.iterations == CONFIRMED
+    # the confirmed Newton start is the QP's solution, objective and all
+    assert np.allclose(qp.variables_from(again.x, again.u)[: qp.layout.off_tr], start.z[: qp.layout.off_tr],
+                       rtol=0, atol=1e-9)
+    assert again.objective == pytest.approx(0.5 * start.z @ (qp.values.P @ start.z) + qp.values.q @ start.z,
+                                            rel=1e-12)
 
 
 def test_a_non_finite_point_gets_no_newton_start_and_the_guess_starts(iss_rotation):
@@ -251,3 +267,15 @@ def test_a_confirming_solve_from_a_poor_start_goes_on_to_the_solution_under_the_
     assert start.residual <= 1.0
     confirming.warm_start(start.z, start.y)  # from a start OSQP accepts: one checked iteration
     assert confirming.solve(confirm=True)[1] == CONFIRMED
+
+
+def test_a_row_dependent_on_the_working_set_gets_no_step():
+    """Raising the multiplier of a row that the held equalities determine cannot satisfy it: the step is
+    refused (unrefined, the regularisation would make it look independent and raise the multipliers
+    to ~1e8)."""
+    a = sp.csr_matrix(np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 2.0, 0.0]]))
+    lo, hi = np.array([0.0, 0.0, -1e30]), np.array([0.0, 0.0, -1.0])  # rows 0, 1 equalities; row 2 violated
+    das = DualActiveSet(a, np.ones(3), np.zeros(3), lo, hi, np.zeros(3), PROXIMAL, REGULARISATION)
+    assert das.resolve()
+    assert not das.step(2, 1)
+    assert das.side[2] == 0 and np.max(np.abs(das.y)) < 1.0

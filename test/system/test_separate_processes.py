@@ -89,6 +89,10 @@ def test_separate_processes_fly_a_move_into_a_bag(tmp_path):
                 # (its subscription and the choreographer's) before the move, or the bag can miss the result
                 wait_for(lambda: client.count_subscribers("/mob/planner_scp/plan/result") >= 2, 30,
                          "the recorder on the planner's result topic")
+                # ...and on the control topics the choreographer and the simulator publish once per segment
+                # (each has one subscriber besides the recorder: the simulator, the choreographer)
+                for topic in ("/gnc/control/goal", "/gnc/control/result"):
+                    wait_for(lambda topic=topic: client.count_subscribers(topic) >= 2, 30, f"the recorder on {topic}")
                 # the collector above seeing both registrations does not mean the choreographer (another
                 # process) has: until it has, a MOVE is refused "not registered"; ask again then
                 deadline = time.monotonic() + 60

@@ -36,7 +36,7 @@ class KeptFactors:
 
     def __init__(self, size: int = KEPT_FACTORS) -> None:
         self.size = size
-        self.reused = 0  # factorisations that reused a kept set's ordering
+        self.reused = 0  # factorisations that were numeric only, with a kept set's ordering
         self._kept: OrderedDict[bytes, tuple[np.ndarray, np.ndarray, object]] = OrderedDict()
 
     def nearest(self, rows: np.ndarray, n_rows: int) -> tuple[np.ndarray | None, int]:
@@ -57,7 +57,6 @@ class KeptFactors:
         if entry is None:
             return None
         self._kept.move_to_end(rows.tobytes())
-        self.reused += 1
         return entry[2]
 
     def keep(self, rows: np.ndarray, n_rows: int, factor: object) -> None:
@@ -105,6 +104,7 @@ class HeldRowKKT:
         like = self.kept.factor_of(rows) if self.kept is not None else None
         self.lu = factorise(self.hessian, held, self.reg, self.matrix, like=like)
         if self.kept is not None:
+            self.kept.reused += int(getattr(self.lu, "refactorised", False))
             self.kept.keep(rows, m, self.lu)
         self.position = np.full(self.a.shape[0], -1)
         self.position[rows] = np.arange(rows.size)

@@ -56,6 +56,10 @@ HINT_TOL = 1e-3
 VIOLATION_SHARE = 0.1
 #: a constraint whose step direction changes it by less than this is dependent on the working set
 DEPENDENT = 1e-12
+#: step directions are solved unrefined; one that changes its row by less than this is refined once
+#: before the test above (unrefined, the regularisation leaves ~1e-9 on a dependent row; an
+#: independent one changes by far more, its multiplier acting through the cost's curvature)
+UNREFINED_DEPENDENT = 1e-6
 #: the point and multipliers are re-solved from the working set after this many added rows (between, the
 #: steps update them; a re-solve clears the rounding the updates accumulate)
 RESOLVE_EVERY = 8
@@ -150,6 +154,13 @@ class DualActiveSet:
             return False
         dz, dy = out
         change = float(a_p @ dz)
+        if abs(change) <= UNREFINED_DEPENDENT:
+            # perhaps a row dependent on the working set, which the regularisation hides: refine to tell
+            out = self._solve(-sign * a_p, np.zeros(rows.size), refinement=1)
+            if out is None:
+                return False
+            dz, dy = out
+            change = float(a_p @ dz)
         bound = self.hi[p] if sign == 1 else self.lo[p]
         gap = bound - float(a_p @ self.z)
         t_full = gap / change if abs(change) > DEPENDENT and gap * change > 0 else np.inf

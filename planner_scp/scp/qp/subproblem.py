@@ -49,8 +49,9 @@ class ConvexSubproblem:
         self.tolerance = Tolerance(osqp_settings["eps_abs"], osqp_settings["eps_rel"], osqp_settings["rho"])
         self._last_z: np.ndarray | None = None  # scaled solution of the last solve
         self._last_y: np.ndarray | None = None  # ...and its multipliers
-        #: the next solve's start where it meets OSQP's termination test (workspace.solve confirms it)
-        self._confirm: tuple[np.ndarray, np.ndarray] | None = None
+        #: the next solve's start where it meets OSQP's termination test (workspace.solve confirms it),
+        #: and whether it is a converged Newton start (the QP's active-set solution)
+        self._confirm: tuple[np.ndarray, np.ndarray, bool] | None = None
         #: dual active-set steps of every Newton start computed for this plan (chosen or not), and their time
         self.newton_steps = 0
         self.newton_time_s = 0.0
@@ -96,7 +97,7 @@ class ConvexSubproblem:
         if estimate_duals and not (start is not None and start.residual <= ACCEPTED):
             candidates.append(("estimate", z, self.estimate_duals(z)))
         if start is not None:
-            candidates.append(("newton", start.z, start.y, start.residual))
+            candidates.append(("newton", start.z, start.y, start.residual, start.converged))
         kind, z0, y0 = self._best(a, candidates)
         if kind != "kept":
             self.workspace.warm_start(z0, y0)
@@ -131,12 +132,12 @@ class ConvexSubproblem:
         start = self.newton_start(z, a=a) if equality_start and estimate_duals else None
         if start is not None and start.residual <= ACCEPTED:
             self.workspace.warm_start(start.z, start.y)
-            self._confirm = (start.z, start.y)
+            self._confirm = (start.z, start.y, start.converged)
             return "equality"
         y = self.estimate_duals(z) if estimate_duals else np.zeros(self.layout.n_rows)
         candidates = [("guess", z, y)]
         if start is not None:
-            candidates.append(("equality", start.z, start.y, start.residual))
+            candidates.append(("equality", start.z, start.y, start.residual, start.converged))
         kind, z0, y0 = self._best(a, candidates)
         self.workspace.warm_start(z0, y0)
         return kind
@@ -148,12 +149,13 @@ class ConvexSubproblem:
 
     def _best(self, a: sp.spmatrix, candidates: list[tuple]) -> tuple[str, np.ndarray, np.ndarray]:
         """The candidate ``(kind, z, y)`` start nearest to the QP's KKT conditions (the first one on a tie;
-        a fourth entry is its residual, where already known); the next solve confirms it where OSQP would
-        accept it at once."""
+        a Newton start adds its residual and whether it converged); the next solve confirms it where
+        OSQP would accept it at once."""
         scores = [c[3] if len(c) > 3 else self.start_residual(c[1], c[2], a) for c in candidates]
         best = int(np.argmin(scores))
         kind, z0, y0 = candidates[best][:3]
-        self._confirm = (z0, y0) if scores[best] <= ACCEPTED else None
+        exact = len(candidates[best]) > 4 and bool(candidates[best][4])
+        self._confirm = (z0, y0, exact) if scores[best] <= ACCEPTED else None
         return kind, z0, y0
 
     def variables_from(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -187,13 +189,14 @@ class ConvexSubproblem:
         the interior-point solution instead of ADMM's last iterate (its time counts as the QP's; OSQP's
         iterations are still the count)."""
         start, self._confirm = self._confirm, None
-        res, used = self.workspace.solve(confirm=start is not None)
+        exact = start is not None and start[2]
+        res, used = self.workspace.solve(confirm=start is not None, exact=exact)
         info = res.info
         status = map_status(info.status_val)
         z, y, objective, solver, fallback_iterations = res.x, res.y, float(info.obj_val), "osqp", 0
-        if start is not None and status == QPStatus.SOLVED and used <= CONFIRM_ITERATIONS:
-            # OSQP confirmed the start: the start itself is the solution polishing would have found
-            z, y = start
+        if exact and status == QPStatus.SOLVED and used <= CONFIRM_ITERATIONS:
+            # OSQP confirmed a converged Newton start: it is the solution polishing would have found
+            z, y = start[0], start[1]
             objective = float(0.5 * z @ (self.values.P @ z) + self.values.q @ z)
         if self.fallback and used >= self.workspace.max_iter and status in (QPStatus.MAX_ITERATIONS,
                                                                              QPStatus.SOLVED_INACCURATE):

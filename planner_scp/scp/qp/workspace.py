@@ -6,9 +6,10 @@ OSQP 1.x: ``setup`` once, then ``update(q=, l=, u=, Ax=)`` with the same sparsit
 
 A start that already meets OSQP's termination test is *confirmed* (:meth:`OsqpWorkspace.solve`
 with ``confirm``): OSQP checks termination after every iteration instead of every 25th, for at most
-``CONFIRM_ITERATIONS``, and does not polish (the start is already the active-set solution polishing
-would compute), so a QP the Newton start solved costs one ADMM iteration, not 25. A start it does
-not confirm goes on under the configured settings from where ADMM got to.
+``CONFIRM_ITERATIONS``, so a QP the Newton start solved costs one ADMM iteration, not 25; with
+``exact`` (a converged Newton start: already the active-set solution polishing would compute) it
+does not polish either. A start it does not confirm goes on under the configured settings from
+where ADMM got to.
 """
 
 from __future__ import annotations
@@ -106,22 +107,24 @@ class OsqpWorkspace:
         """Termination tolerances for the next solves (the factorisation is kept)."""
         self.solver.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
 
-    def solve(self, confirm: bool = False) -> tuple[Any, int]:
+    def solve(self, confirm: bool = False, exact: bool = False) -> tuple[Any, int]:
         """OSQP's result object of one solve and the ADMM iterations it took; ``confirm``: the start
-        meets the termination test already (see the module docstring)."""
+        meets the termination test already, ``exact``: and is the QP's active-set solution (see the
+        module docstring)."""
         with self.timed():
             if not confirm:
                 res = self.solver.solve(raise_error=False)
                 return res, int(res.info.iter)
-            self.solver.update_settings(check_termination=1, polishing=False,
-                                        max_iter=min(CONFIRM_ITERATIONS, self.max_iter))
+            self.solver.update_settings(check_termination=1, max_iter=min(CONFIRM_ITERATIONS, self.max_iter),
+                                        polishing=self._configured["polishing"] and not exact)
             try:
                 res = self.solver.solve(raise_error=False)
             finally:
                 self.solver.update_settings(**self._configured)
             used = int(res.info.iter)
-            if res.info.status_val == osqp.SolverStatus.OSQP_SOLVED or used >= self.max_iter:
-                return res, used
+            s = osqp.SolverStatus
+            if res.info.status_val not in (s.OSQP_MAX_ITER_REACHED, s.OSQP_SOLVED_INACCURATE) or used >= self.max_iter:
+                return res, used  # solved, or infeasible, or at the plan's own cap
             self.solver.update_settings(max_iter=self.max_iter - used)  # warm_starting: ADMM goes on from its iterate
             try:
                 res = self.solver.solve(raise_error=False)
