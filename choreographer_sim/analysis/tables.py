@@ -30,6 +30,8 @@ class Cell:
     scp_iterations: float
     solve_time_s: float
     max_solve_time_s: float = math.nan
+    qp_iterations_median: float = math.nan  # the mean rests on a few QPs the Newton start gave up on
+    newton_steps: float = math.nan  # mean dual active-set steps (where the bag's statuses carry them)
 
 
 def _mean(values: list[float]) -> float:
@@ -49,9 +51,11 @@ def table_one(log: FlightLog) -> dict[tuple[str, str], Cell]:
             sel = [p for p in plans if p.category == cat and p.mode == mode]
             qp = [p.get("qp_iterations") for p in sel]
             times = [p.get("solve_time_s") for p in sel]
+            newton = [p.get("newton_steps") for p in sel]
             out[(cat, mode)] = Cell(len(sel), _mean([p.get("cost") for p in sel]), _mean(qp),
                                     float(np.std(qp)) if qp else math.nan, _mean([p.get("scp_iterations") for p in sel]),
-                                    _mean(times), float(max(times)) if times else math.nan)
+                                    _mean(times), float(max(times)) if times else math.nan,
+                                    float(np.median(qp)) if qp else math.nan, _mean(newton))
     return out
 
 
@@ -100,7 +104,15 @@ def table_markdown(cells: dict[tuple[str, str], Cell]) -> str:
         its = [f"{PAPER_TABLE_I[c][i][1]} ({PAPER_TABLE_I[c][i][2]} s)" for c in CATEGORIES]
         lines.append(f"| {label} | " + " | ".join(costs) + " | " + " | ".join(its) + " |")
     longest = max((c.max_solve_time_s for c in cells.values() if math.isfinite(c.max_solve_time_s)), default=math.nan)
-    lines += ["", f"Longest successful plan: {_fmt(longest, 3)} s (plan time is the planner's solve_time_s)."]
+    lines += ["", f"Longest successful plan: {_fmt(longest, 3)} s (plan time is the planner's solve_time_s).", "",
+              ("Where the work is: mean SCP iterations / median QP iterations / mean Newton steps (a QP the "
+               "Newton start solves costs one ADMM iteration, so a few QPs it gave up on make the means above)."), "",
+              "| Method | " + " | ".join(CATEGORIES) + " |", "|" + "---|" * (1 + len(CATEGORIES))]
+    for mode in MODES:
+        if any(cells[(c, mode)].n for c in CATEGORIES):
+            work = [f"{_fmt(cells[(c, mode)].scp_iterations, 3)} / {_fmt(cells[(c, mode)].qp_iterations_median, 4)} / "
+                    f"{_fmt(cells[(c, mode)].newton_steps, 3)}" for c in CATEGORIES]
+            lines.append(f"| SCP {mode} | " + " | ".join(work) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -111,8 +123,9 @@ def write_table(cells: dict[tuple[str, str], Cell], out_dir: Path) -> tuple[Path
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["category", "mode", "n", "mean_cost", "mean_qp_iterations", "std_qp_iterations",
-                    "mean_scp_iterations", "mean_solve_time_s", "max_solve_time_s"])
+                    "mean_scp_iterations", "mean_solve_time_s", "max_solve_time_s", "median_qp_iterations",
+                    "mean_newton_steps"])
         for (cat, mode), c in cells.items():
             w.writerow([cat, mode, c.n, c.cost, c.qp_iterations, c.qp_iterations_std, c.scp_iterations, c.solve_time_s,
-                        c.max_solve_time_s])
+                        c.max_solve_time_s, c.qp_iterations_median, c.newton_steps])
     return md, path

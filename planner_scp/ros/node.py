@@ -313,7 +313,8 @@ class PlannerNode(Node):
             "plan_status": result.status.value,
             "initial_guess": result.initial_guess if isinstance(guess, str) else guess_kind,
             "scp_iterations": result.scp_iterations, "qp_iterations": result.qp_iterations,
-            "solve_time_s": result.solve_time_s, "qp_time_s": result.qp_time_s, "cost": result.cost,
+            "newton_steps": result.newton_steps, "solve_time_s": result.solve_time_s, "qp_time_s": result.qp_time_s,
+            "newton_time_s": result.newton_time_s, "cost": result.cost,
         })
         if result.restart:
             job.values["restart"] = result.restart

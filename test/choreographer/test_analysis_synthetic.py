@@ -113,7 +113,7 @@ def write_bag(path, with_truth=True, name_plans=False, late=()):
             put("/mob/planner_scp/plan/result", t + 0.5, _segment(t, pts, SPEED))
             put("/mob/planner_scp/plan/status", t + (7.5 if (traj, mode) in late else 0.6), _status(
                 "planner_scp", "converged", {
-                "goal_id": goal, "response": 1, "qp_iterations": qp, "scp_iterations": 3,
+                "goal_id": goal, "response": 1, "qp_iterations": qp, "scp_iterations": 3, "newton_steps": qp // 100,
                 "cost": cost, "solve_time_s": st, "initial_guess": "nn" if mode == "warm" else "cold"}))
             start = SIM_EPOCH + 20.0 * n + 0.3  # the controller's start, sim time
             put("/gnc/ctl/segment", t + 0.7, _segment(start, pts, SPEED))
@@ -166,6 +166,8 @@ def test_table_matches_status_messages(tmp_path):
             cell = summary["table1"][f"{cat}|{mode}"]
             assert cell["n"] == len(rows)
             assert cell["qp_iterations"] == pytest.approx(np.mean([r[3] for r in rows]))
+            assert cell["qp_iterations_median"] == pytest.approx(np.median([r[3] for r in rows]))
+            assert cell["newton_steps"] == pytest.approx(np.mean([r[3] // 100 for r in rows]))
             assert cell["cost"] == pytest.approx(np.mean([r[4] for r in rows]))
     assert summary["table1"]["Obs_OOD|cold"]["n"] == 0
     red = summary["paired_reduction"]["Obs_Seen"]

@@ -132,10 +132,12 @@ def test_goal_answered_with_segment_status_and_guess():
         gid = h.send([START, GOAL])
         st, seg = h.answer(gid)
         assert st["response"] == "1" and st["response_name"] == "SUCCESS" and st["_level"] == 0
-        for key in ("initial_guess", "scp_iterations", "qp_iterations", "solve_time_s", "cost", "num_knots"):
+        for key in ("initial_guess", "scp_iterations", "qp_iterations", "newton_steps", "solve_time_s",
+                    "newton_time_s", "cost", "num_knots"):
             assert key in st, key
         assert st["initial_guess"].startswith("auto:")  # the default guess, with the candidate it chose
-        assert int(st["scp_iterations"]) >= 1 and int(st["qp_iterations"]) > 0
+        assert int(st["scp_iterations"]) >= 1 and int(st["qp_iterations"]) > 0 and int(st["newton_steps"]) >= 0
+        assert 0.0 <= float(st["newton_time_s"]) <= float(st["solve_time_s"])
         assert math.isfinite(float(st["cost"])) and st["num_knots"] == "30"
         assert st["segment_points"] == "31" and seg is not None  # the join key: the segment's point count
         _check_segment(seg, START, GOAL, 30)

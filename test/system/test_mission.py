@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SHORT = ROOT / "test" / "data" / "short_mission_fault.yaml"
 
 
-def _status_stats(bag: Path) -> dict[tuple[str, str], list[float]]:
+def _status_stats(bag: Path) -> dict[tuple[str, str], list[tuple[float, float]]]:
     """Independent of the analysis code: planner_scp statuses labelled by the mission leg whose leg_end
     names their goal, from rosbags; every leg that ends with a plan names one."""
     from rosbags.highlevel import AnyReader
@@ -36,11 +36,11 @@ def _status_stats(bag: Path) -> dict[tuple[str, str], list[float]]:
                 statuses[kv["goal_id"]] = kv
             elif kv["event"] == "leg_end":
                 owner.update({gid: (kv["category"], kv["mode"]) for gid in kv["plan_goal_ids"].split()})
-    out: dict[tuple[str, str], list[float]] = {}
+    out: dict[tuple[str, str], list[tuple[float, float]]] = {}
     for gid, label in owner.items():
         kv = statuses[gid]  # a named plan's status is in the bag
         if kv.get("response") == "1":
-            out.setdefault(label, []).append(float(kv["qp_iterations"]))
+            out.setdefault(label, []).append((float(kv["qp_iterations"]), float(kv["newton_steps"])))
     return out
 
 
@@ -80,7 +80,9 @@ def test_analysis_of_the_session_bag(flown, tmp_path):
     rows = {(r["category"], r["mode"]): r for r in csv.DictReader((tmp_path / "report" / "table1.csv").open())}
     for key, values in stats.items():
         assert int(rows[key]["n"]) == len(values)
-        assert float(rows[key]["mean_qp_iterations"]) == pytest.approx(np.mean(values))
+        assert float(rows[key]["mean_qp_iterations"]) == pytest.approx(np.mean([v[0] for v in values]))
+        assert float(rows[key]["median_qp_iterations"]) == pytest.approx(np.median([v[0] for v in values]))
+        assert float(rows[key]["mean_newton_steps"]) == pytest.approx(np.mean([v[1] for v in values]))
     assert int(rows[("Obs_Seen", "cold")]["n"]) == 2 and int(rows[("Obs_Seen", "warm")]["n"]) == 2
     # S1 warm leg 0 is aborted by the injected loss: its plan may or may not have finished first
     assert int(rows[("Trans+RotOnly", "cold")]["n"]) == 2 and int(rows[("Trans+RotOnly", "warm")]["n"]) <= 1
