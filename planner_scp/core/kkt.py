@@ -37,15 +37,15 @@ class _QdldlFactor:
 
 
 def factorise(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: float,
-              matrix: sp.csc_matrix | None = None, like: _QdldlFactor | None = None):
+              matrix: sp.csc_matrix | None = None, like: object = None):
     """An LDL^T (QDLDL) or, where that fails, an LU (SuperLU) factorisation of the KKT matrix
     ``[[diag(h), A^T], [A, -reg I]]`` (``matrix``: that matrix, when the caller has built it); raises
-    RuntimeError if it is singular. ``like``: a QDLDL factorisation whose ordering and symbolic
-    factorisation are reused where the pattern is the same (QDLDL's AMD ordering is most of a
+    RuntimeError if it is singular. ``like``: an earlier factorisation whose ordering and symbolic
+    factorisation are reused where it is QDLDL's and the pattern is the same (QDLDL's AMD ordering is most of a
     factorisation's time); it is refactorised in place."""
     upper = kkt_upper(hessian_diag, a_held, regularisation)
     try:
-        if like is not None and like.same_pattern(upper):
+        if isinstance(like, _QdldlFactor) and like.same_pattern(upper):  # not a SuperLU fallback
             return _QdldlFactor(upper, like._solver)
         return _QdldlFactor(upper)
     except (ValueError, RuntimeError):

@@ -191,7 +191,7 @@ def _least_change(C: sp.csr_matrix, deviation: np.ndarray, rhs: np.ndarray, like
     n = C.shape[1]
     K = kkt_matrix(np.ones(n), C, REGULARISATION)
     b = np.concatenate([-deviation, rhs])
-    factor = factorise(np.ones(n), C, REGULARISATION, K, like=like if hasattr(like, "same_pattern") else None)
+    factor = factorise(np.ones(n), C, REGULARISATION, K, like=like)
     sol = factor.solve(b)
     for _ in range(3):  # towards the unregularised system
         residual = b - K @ sol

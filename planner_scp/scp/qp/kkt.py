@@ -62,10 +62,14 @@ class KeptFactors:
     def keep(self, rows: np.ndarray, n_rows: int, factor: object) -> None:
         if not hasattr(factor, "same_pattern"):  # a SuperLU fallback has nothing to reuse
             return
-        mask = np.zeros(n_rows, dtype=bool)
-        mask[rows] = True
-        self._kept[rows.tobytes()] = (rows.copy(), mask, factor)
-        self._kept.move_to_end(rows.tobytes())
+        key = rows.tobytes()
+        if key in self._kept:  # refactorised in place: the same rows, a new factor object
+            kept_rows, mask, _ = self._kept[key]
+        else:
+            kept_rows, mask = rows.copy(), np.zeros(n_rows, dtype=bool)
+            mask[rows] = True
+        self._kept[key] = (kept_rows, mask, factor)
+        self._kept.move_to_end(key)
         while len(self._kept) > self.size:
             self._kept.popitem(last=False)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -29,6 +30,21 @@ from planner_scp.scp.qp.layout import layout_for
 from planner_scp.scp.qp.newton_start import NewtonStart, newton_start
 from planner_scp.scp.qp.residual import ACCEPTED, Tolerance, kkt_residual
 from planner_scp.scp.qp.workspace import CONFIRM_ITERATIONS, OsqpWorkspace, QPSolution, QPStatus, map_status
+
+
+class _Start(NamedTuple):
+    """A candidate start: its kind, primal ``z`` and multipliers ``y`` (scaled), its residual where
+    already known, and whether it is a converged Newton start (the QP's active-set solution)."""
+
+    kind: str
+    z: np.ndarray
+    y: np.ndarray
+    residual: float | None = None
+    exact: bool = False
+
+    @classmethod
+    def newton(cls, kind: str, start: NewtonStart) -> _Start:
+        return cls(kind, start.z, start.y, start.residual, start.converged)
 
 
 class ConvexSubproblem:
@@ -49,9 +65,8 @@ class ConvexSubproblem:
         self.tolerance = Tolerance(osqp_settings["eps_abs"], osqp_settings["eps_rel"], osqp_settings["rho"])
         self._last_z: np.ndarray | None = None  # scaled solution of the last solve
         self._last_y: np.ndarray | None = None  # ...and its multipliers
-        #: the next solve's start where it meets OSQP's termination test (workspace.solve confirms it),
-        #: and whether it is a converged Newton start (the QP's active-set solution)
-        self._confirm: tuple[np.ndarray, np.ndarray, bool] | None = None
+        #: the next solve's start where it meets OSQP's termination test (workspace.solve confirms it)
+        self._confirm: _Start | None = None
         #: dual active-set steps of every Newton start computed for this plan (chosen or not), and their time
         self.newton_steps = 0
         self.newton_time_s = 0.0
@@ -93,15 +108,15 @@ class ConvexSubproblem:
         z, y_last = self._last_z, self._last_y
         a = sp.csr_matrix(self.matrix())
         start = self.newton_start(z, y_last, a) if newton else None
-        candidates = [("kept", z, y_last)] if y_last is not None else []
+        candidates = [_Start("kept", z, y_last)] if y_last is not None else []
         if estimate_duals and not (start is not None and start.residual <= ACCEPTED):
-            candidates.append(("estimate", z, self.estimate_duals(z)))
+            candidates.append(_Start("estimate", z, self.estimate_duals(z)))
         if start is not None:
-            candidates.append(("newton", start.z, start.y, start.residual, start.converged))
-        kind, z0, y0 = self._best(a, candidates)
-        if kind != "kept":
-            self.workspace.warm_start(z0, y0)
-        return kind
+            candidates.append(_Start.newton("newton", start))
+        best = self._best(a, candidates)
+        if best.kind != "kept":
+            self.workspace.warm_start(best.z, best.y)
+        return best.kind
 
     def update_weights(self, trust_region: float, penalty: float, lin: Linearization) -> None:
         """Cheaper update after a rejection: only bounds and costs change (the reference is kept)."""
@@ -132,31 +147,28 @@ class ConvexSubproblem:
         start = self.newton_start(z, a=a) if equality_start and estimate_duals else None
         if start is not None and start.residual <= ACCEPTED:
             self.workspace.warm_start(start.z, start.y)
-            self._confirm = (start.z, start.y, start.converged)
+            self._confirm = _Start.newton("equality", start)
             return "equality"
         y = self.estimate_duals(z) if estimate_duals else np.zeros(self.layout.n_rows)
-        candidates = [("guess", z, y)]
+        candidates = [_Start("guess", z, y)]
         if start is not None:
-            candidates.append(("equality", start.z, start.y, start.residual, start.converged))
-        kind, z0, y0 = self._best(a, candidates)
-        self.workspace.warm_start(z0, y0)
-        return kind
+            candidates.append(_Start.newton("equality", start))
+        best = self._best(a, candidates)
+        self.workspace.warm_start(best.z, best.y)
+        return best.kind
 
     def start_residual(self, z: np.ndarray, y: np.ndarray, a: sp.spmatrix | None = None) -> float:
         """:func:`~planner_scp.scp.qp.residual.kkt_residual` of ``(z, y)`` for this QP (1: OSQP would stop)."""
         v = self.values
         return kkt_residual(self.matrix() if a is None else a, v.P, v.q, v.l, v.u, z, y, self.tolerance)
 
-    def _best(self, a: sp.spmatrix, candidates: list[tuple]) -> tuple[str, np.ndarray, np.ndarray]:
-        """The candidate ``(kind, z, y)`` start nearest to the QP's KKT conditions (the first one on a tie;
-        a Newton start adds its residual and whether it converged); the next solve confirms it where
-        OSQP would accept it at once."""
-        scores = [c[3] if len(c) > 3 else self.start_residual(c[1], c[2], a) for c in candidates]
-        best = int(np.argmin(scores))
-        kind, z0, y0 = candidates[best][:3]
-        exact = len(candidates[best]) > 4 and bool(candidates[best][4])
-        self._confirm = (z0, y0, exact) if scores[best] <= ACCEPTED else None
-        return kind, z0, y0
+    def _best(self, a: sp.spmatrix, candidates: list[_Start]) -> _Start:
+        """The candidate start nearest to the QP's KKT conditions (the first one on a tie); the next
+        solve confirms it where OSQP would accept it at once."""
+        scores = [c.residual if c.residual is not None else self.start_residual(c.z, c.y, a) for c in candidates]
+        best = candidates[int(np.argmin(scores))]
+        self._confirm = best if min(scores) <= ACCEPTED else None
+        return best
 
     def variables_from(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The QP's (scaled) variable vector of a physical trajectory, slacks zero: the inverse of
@@ -189,14 +201,14 @@ class ConvexSubproblem:
         the interior-point solution instead of ADMM's last iterate (its time counts as the QP's; OSQP's
         iterations are still the count)."""
         start, self._confirm = self._confirm, None
-        exact = start is not None and start[2]
+        exact = start is not None and start.exact
         res, used = self.workspace.solve(confirm=start is not None, exact=exact)
         info = res.info
         status = map_status(info.status_val)
         z, y, objective, solver, fallback_iterations = res.x, res.y, float(info.obj_val), "osqp", 0
         if exact and status == QPStatus.SOLVED and used <= CONFIRM_ITERATIONS:
             # OSQP confirmed a converged Newton start: it is the solution polishing would have found
-            z, y = start[0], start[1]
+            z, y = start.z, start.y
             objective = float(0.5 * z @ (self.values.P @ z) + self.values.q @ z)
         if self.fallback and used >= self.workspace.max_iter and status in (QPStatus.MAX_ITERATIONS,
                                                                              QPStatus.SOLVED_INACCURATE):
