@@ -128,8 +128,9 @@ def test_a_stopped_planner_unregisters_and_a_restarted_one_is_planned_with_again
                 for how in ("after SIGTERM", "after SIGKILL"):
                     before = registrations()
                     planner = _planner_process(lease.domain_id)
-                    wait_for(lambda n=before: registrations() > n, 120.0, f"the restarted planner ({how}) to register")
-                    assert "scp" in c.registered_planners()
+                    # the collector and the choreographer take the message in their own callbacks, in either order
+                    wait_for(lambda n=before: registrations() > n and "scp" in c.registered_planners(), 120.0,
+                             f"the restarted planner ({how}) to register with the choreographer")
                     target = (START, (0.0, 0.0, 0.0, 1.0)) if _moved(system) > 0.01 else GOAL
                     code, message, values = system.move([target], timeout_s=90)
                     assert code == MotionResponse.SUCCESS and values["planner"] == "scp", (how, message, values)
