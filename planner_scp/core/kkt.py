@@ -22,9 +22,9 @@ class _QdldlFactor:
     def __init__(self, upper: sp.csc_matrix, solver: qdldl.Solver | None = None) -> None:
         self.refactorised = solver is not None  # numerically, with the ordering of ``solver``
         if solver is None:
-            solver = qdldl.Solver(upper)
+            solver = qdldl.Solver(upper, upper=True)
         else:
-            solver.update(upper)
+            solver.update(upper, upper=True)
         self._solver = solver
         self.pattern = (upper.indptr, upper.indices)
 
@@ -36,20 +36,31 @@ class _QdldlFactor:
         return self._solver.solve(np.ascontiguousarray(rhs, dtype=float))
 
 
-def factorise(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: float,
-              matrix: sp.csc_matrix | None = None, like: object = None):
+def factorise(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: float, like: object = None):
     """An LDL^T (QDLDL) or, where that fails, an LU (SuperLU) factorisation of the KKT matrix
-    ``[[diag(h), A^T], [A, -reg I]]`` (``matrix``: that matrix, when the caller has built it); raises
-    RuntimeError if it is singular. ``like``: an earlier factorisation whose ordering and symbolic
-    factorisation are reused where it is QDLDL's and the pattern is the same (QDLDL's AMD ordering is most of a
-    factorisation's time); it is refactorised in place."""
+    ``[[diag(h), A^T], [A, -reg I]]``; raises RuntimeError if it is singular. ``like``: an earlier
+    factorisation whose ordering and symbolic factorisation are reused where it is QDLDL's and the pattern
+    is the same (QDLDL's AMD ordering is most of a factorisation's time); it is refactorised in place."""
     upper = kkt_upper(hessian_diag, a_held, regularisation)
     try:
         if isinstance(like, _QdldlFactor) and like.same_pattern(upper):  # not a SuperLU fallback
             return _QdldlFactor(upper, like._solver)
         return _QdldlFactor(upper)
     except (ValueError, RuntimeError):
-        return spla.splu(matrix if matrix is not None else kkt_matrix(hessian_diag, a_held, regularisation))
+        return spla.splu(kkt_matrix(hessian_diag, a_held, regularisation))
+
+
+def kkt_product(hessian_diag: np.ndarray, a_held: sp.csr_matrix, w: np.ndarray, regularisation: float = 0.0) -> np.ndarray:
+    """``[[diag(h), A^T], [A, -reg I]] @ w`` without assembling the matrix (what iterative refinement
+    needs; ``regularisation`` 0: the unregularised system)."""
+    n = hessian_diag.size
+    top, bottom = w[:n], w[n:]
+    out = np.empty_like(w)
+    out[:n] = hessian_diag * top + a_held.T @ bottom
+    out[n:] = a_held @ top
+    if regularisation:
+        out[n:] -= regularisation * bottom
+    return out
 
 
 def kkt_upper(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: float) -> sp.csc_matrix:

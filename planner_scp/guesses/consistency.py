@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from planner_scp.core.dynamics import AD_PATTERN, BD_PATTERN, NU, NX, M, Q, R, W, discretize, rk4_step
-from planner_scp.core.kkt import factorise, kkt_matrix
+from planner_scp.core.kkt import factorise, kkt_product
 from planner_scp.core.polytopes import BALL_DIRECTIONS, BALL_INSCRIBED
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.quaternion import conjugate, left_matrix, multiply, normalize
@@ -189,12 +189,10 @@ def _least_change(C: sp.csr_matrix, deviation: np.ndarray, rhs: np.ndarray, like
     """``argmin |deviation + d|^2`` subject to ``C d = rhs``: one quasi-definite KKT solve, refined; and
     its factorisation (``like``: one of the same pattern, refactorised in place)."""
     n = C.shape[1]
-    K = kkt_matrix(np.ones(n), C, REGULARISATION)
+    ones = np.ones(n)
     b = np.concatenate([-deviation, rhs])
-    factor = factorise(np.ones(n), C, REGULARISATION, K, like=like)
+    factor = factorise(ones, C, REGULARISATION, like=like)
     sol = factor.solve(b)
     for _ in range(3):  # towards the unregularised system
-        residual = b - K @ sol
-        residual[n:] -= REGULARISATION * sol[n:]
-        sol = sol + factor.solve(residual)
+        sol = sol + factor.solve(b - kkt_product(ones, C, sol))
     return sol[:n], factor

@@ -191,7 +191,8 @@ def test_equality_start_max_knots_limits_the_first_qps_newton_start(iss_rotation
 def test_bordered_kkt_solves_solve_the_unregularised_system(name, request):
     """HeldRowKKT: a later row set (rows dropped, others added) solved through the border of the first
     set's factorisation, refined, satisfies the unregularised KKT system of that set."""
-    from planner_scp.scp.qp.kkt import HeldRowKKT, kkt_matrix
+    from planner_scp.core.kkt import kkt_matrix
+    from planner_scp.scp.qp.kkt import HeldRowKKT
 
     problem = request.getfixturevalue(name)
     qp, z = _subproblem(problem, cold_guess(problem))

@@ -8,7 +8,7 @@ from collections import OrderedDict
 import numpy as np
 import scipy.sparse as sp
 
-from planner_scp.core.kkt import factorise, kkt_matrix
+from planner_scp.core.kkt import factorise, kkt_product
 
 #: steps of iterative refinement towards the *unregularised* system: the regularisation keeps the
 #: factorisation stable where held rows are dependent, but left alone its -reg * y shifts every held
@@ -103,10 +103,9 @@ class HeldRowKKT:
             if near is not None and distance <= KEPT_REUSE_MAX:
                 rows = near
         self.base = rows
-        held = self.a[rows]
-        self.matrix = kkt_matrix(self.hessian, held, self.reg)
+        self.held = self.a[rows]
         like = self.kept.factor_of(rows) if self.kept is not None else None
-        self.lu = factorise(self.hessian, held, self.reg, self.matrix, like=like)
+        self.lu = factorise(self.hessian, self.held, self.reg, like=like)
         if self.kept is not None:
             self.kept.reused += int(getattr(self.lu, "refactorised", False))
             self.kept.keep(rows, m, self.lu)
@@ -142,31 +141,36 @@ class HeldRowKKT:
         return col
 
     def solve(self, rows: np.ndarray, r_primal: np.ndarray, target: np.ndarray,
-              refinement: int = REFINEMENT_STEPS) -> tuple[np.ndarray, np.ndarray]:
+              refinement: int = REFINEMENT_STEPS, row_multiple: tuple[int, float] | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
         """Primal point and multipliers (one per entry of the sorted ``rows``) of the system holding
-        ``rows`` at ``target``, primal right-hand side ``r_primal``. Raises RuntimeError or
-        LinAlgError if it is singular."""
+        ``rows`` at ``target``, primal right-hand side ``r_primal``. ``row_multiple`` ``(p, c)``: the
+        right-hand side is ``c`` times row ``p`` of ``A`` with every target zero (a step direction), whose
+        solve with the factorised matrix is row ``p``'s border column, cached for when ``p`` joins. Raises
+        RuntimeError or LinAlgError if it is singular."""
         if self.base is not None:
             in_base = self.position[rows] >= 0
-            added = rows[~in_base]
-            dropped = np.setdiff1d(self.base, rows, assume_unique=True)
-        if self.base is None or added.size + dropped.size > KKT_BORDER_MAX:
+            dropped = self._dropped(rows)
+        if self.base is None or np.count_nonzero(~in_base) + dropped.size > KKT_BORDER_MAX:
             self._factorise(rows)
             in_base = self.position[rows] >= 0
-            added = rows[~in_base]
-            dropped = np.setdiff1d(self.base, rows, assume_unique=True)
+            dropped = self._dropped(rows)
+        added = rows[~in_base]
         n, m0 = self.n, self.base.size
         r0 = np.zeros(n + m0)
         r0[:n] = r_primal
         r0[n + self.position[rows[in_base]]] = target[in_base]
-        dual_reg = np.zeros(n + m0)
-        dual_reg[n:] = self.reg
 
         def unregularised(w: np.ndarray) -> np.ndarray:  # the base system without -reg I, times w
-            return self.matrix @ w + dual_reg * w
+            return kkt_product(self.hessian, self.held, w)
+
+        def base_solve(r: np.ndarray, first: bool) -> np.ndarray:
+            if first and row_multiple is not None:
+                return row_multiple[1] * self._solved_column("add", row_multiple[0])
+            return self.lu.solve(r)
 
         if not (added.size or dropped.size):
-            sol = self.lu.solve(r0)
+            sol = base_solve(r0, True)
             for _ in range(refinement):
                 sol = sol + self.lu.solve(r0 - unregularised(sol))
             return sol[:n], sol[n:]
@@ -181,14 +185,14 @@ class HeldRowKKT:
         border_t = border.T.tocsr()
         schur = np.diag(corner) - np.column_stack([border_t @ col for col in columns])
 
-        def bordered(r_a: np.ndarray, r_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            w0 = self.lu.solve(r_a)
+        def bordered(r_a: np.ndarray, r_b: np.ndarray, first: bool = False) -> tuple[np.ndarray, np.ndarray]:
+            w0 = base_solve(r_a, first)
             v = np.linalg.solve(schur, r_b - border_t @ w0)
             for col, vj in zip(columns, v, strict=True):  # w0 - solved_border @ v without stacking the border
                 w0 -= vj * col
             return w0, v
 
-        w, v = bordered(r0, r_border)
+        w, v = bordered(r0, r_border, first=True)
         for _ in range(refinement):
             dw, dv = bordered(r0 - unregularised(w) - border @ v, r_border - border_t @ w)
             w, v = w + dw, v + dv
@@ -196,3 +200,9 @@ class HeldRowKKT:
         y[in_base] = w[n + self.position[rows[in_base]]]
         y[~in_base] = v[:added.size]
         return w[:n], y
+
+    def _dropped(self, rows: np.ndarray) -> np.ndarray:
+        """The factorised set's rows that ``rows`` does not hold."""
+        holds = np.zeros(self.position.size, dtype=bool)
+        holds[rows] = True
+        return self.base[~holds[self.base]]

@@ -94,13 +94,13 @@ class DualActiveSet:
         s = self.side[rows]
         return np.where(s == 1, self.hi[rows], self.lo[rows])
 
-    def _solve(self, r_primal: np.ndarray, targets: np.ndarray,
-               refinement: int = REFINEMENT_STEPS) -> tuple[np.ndarray, np.ndarray] | None:
+    def _solve(self, r_primal: np.ndarray, targets: np.ndarray, refinement: int = REFINEMENT_STEPS,
+               row_multiple: tuple[int, float] | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         rows = self.held()
         try:
             with warnings.catch_warnings(), np.errstate(all="ignore"):
                 warnings.simplefilter("ignore", spla.MatrixRankWarning)
-                z, y_held = self.system.solve(rows, r_primal, targets, refinement)
+                z, y_held = self.system.solve(rows, r_primal, targets, refinement, row_multiple)
         except (RuntimeError, np.linalg.LinAlgError):
             return None
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(y_held))) or np.max(np.abs(y_held), initial=0) > MAX_DUAL:
@@ -149,7 +149,8 @@ class DualActiveSet:
         (then that row is dropped and ``p`` stays pending). False if no step is possible."""
         a_p = self.a[p].toarray().ravel()
         rows = self.held()
-        out = self._solve(-sign * a_p, np.zeros(rows.size), refinement=0)  # a direction, unrefined: the point is re-solved
+        # a direction, unrefined (the point is re-solved); its base solve is row p's border column
+        out = self._solve(-sign * a_p, np.zeros(rows.size), refinement=0, row_multiple=(p, -float(sign)))
         if out is None:
             return False
         dz, dy = out

@@ -80,9 +80,15 @@ class OsqpWorkspace:
         #: the settings a confirming solve changes, as configured
         self._configured = {"check_termination": int(settings.get("check_termination", 25)),
                             "polishing": bool(settings.get("polishing", False)), "max_iter": self.max_iter}
+        settings = dict(settings)
+        rho = settings.pop("rho", None)
         with self.timed():
             self.solver = osqp.OSQP()
+            # osqp-python's setup passes rho to OSQP and then sets it once more (a refactorisation):
+            # set up with OSQP's default and change it only where it differs
             self.solver.setup(P, q, A, l, u, **settings)
+            if rho is not None and rho != self.solver.settings.rho:
+                self.solver.update_settings(rho=rho)
 
     @contextmanager
     def timed(self) -> Iterator[None]:
