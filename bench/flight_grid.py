@@ -12,7 +12,9 @@ Per problem, one after the other in one process (the first plan of the process i
   passes; plan time is the result's ``solve_time_s`` (what the choreographer's 10 s deadline bounds),
   the median of ``--repeats`` plans (3; the rows interleaved), since single plans of 0.1 s read up to
   twice that on this machine;
-* IPOPT (``bench/ipopt_peer.py``, same discretisation, cold guess): status, cost, the solver call's wall time.
+* IPOPT (``bench/ipopt_peer.py``, same discretisation, cold guess): status, cost, the solver call's wall time,
+  the median of as many runs, each after the GuSTO rows of the same repeat (a single IPOPT run beside
+  the median of three plans let one slow or fast spell of the machine into the ratio).
 
 Headline figures (the bar of issue 21): every GuSTO plan solved and feasible, the longest plan time per
 start, and the median over problems IPOPT solves of (cold plan time / IPOPT time). Results:
@@ -71,14 +73,16 @@ def gusto_row(problem, start: str, config: GustoConfig) -> dict:
             "fallback_solves": sum(h.qp_solver != "osqp" for h in res.history)}
 
 
-def median_run(runs: list[dict]) -> dict:
-    """One row from repeated plans of the same problem and start: the first plan's record with the median
-    plan time (and every plan's time); ``repeatable`` says whether all plans took the same iterations."""
+def median_run(runs: list[dict], time_key: str = "plan_time_s") -> dict:
+    """One row from repeated runs of the same problem and solver: the first run's record with the median
+    time (and every run's time: ``plan_times_s``, ``wall_times_s``);
+    ``repeatable`` says whether all runs took the same iterations."""
     out = dict(runs[0])
-    times = [r["plan_time_s"] for r in runs]
-    out["plan_time_s"] = float(np.median(times))
-    out["plan_times_s"] = times
-    out["repeatable"] = all(r["qp_iterations_per_scp"] == runs[0]["qp_iterations_per_scp"] for r in runs)
+    times = [r[time_key] for r in runs]
+    out[time_key] = float(np.median(times))
+    out[time_key.replace("_time_s", "_times_s")] = times
+    key = "qp_iterations_per_scp" if "qp_iterations_per_scp" in runs[0] else "iterations"
+    out["repeatable"] = all(r[key] == runs[0][key] for r in runs)
     return out
 
 
@@ -138,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-ipopt", action="store_true", help="GuSTO only")
     parser.add_argument("--only", default=None, help="comma-separated problem names")
     parser.add_argument("--repeats", type=int, default=3,
-                        help="plans per GuSTO row; the row's plan time is their median (IPOPT runs once)")
+                        help="runs per row, IPOPT's too; a row's time is their median")
     parser.add_argument("-o", "--out", default=str(OUT))
     args = parser.parse_args(argv)
     if args.repeats < 1:
@@ -158,13 +162,16 @@ def main(argv: list[str] | None = None) -> int:
         problem = load_problem(f)
         row = {"problem": f.stem, "num_knots": problem.num_knots, "horizon_s": problem.horizon_s}
         runs: dict[str, list[dict]] = {name: [] for name in ROWS}
+        ipopt_runs: list[dict] = []
         for _ in range(args.repeats):  # the rows interleaved, so that a slow spell of the machine hits them alike
             for name, (start, _) in ROWS.items():
                 runs[name].append(gusto_row(problem, start, configs[name]))
+            if not args.no_ipopt:
+                ipopt_runs.append(ipopt_row(problem))
         for name in ROWS:
             row[name] = median_run(runs[name])
-        if not args.no_ipopt:
-            row["ipopt"] = ipopt_row(problem)
+        if ipopt_runs:
+            row["ipopt"] = median_run(ipopt_runs, "wall_time_s")
         doc["rows"].append(row)
         doc["summary"] = summary(doc["rows"])
         doc["meta"]["load_average_end"] = os.getloadavg()
