@@ -88,14 +88,22 @@ def continuous_jacobians(x: np.ndarray, u: np.ndarray, robot: RobotModel) -> tup
 
 
 def _state_jacobian(x: np.ndarray, robot: RobotModel) -> np.ndarray:
-    J = robot.inertia
-    w = x[..., W]
     A = np.zeros(x.shape[:-1] + (NX, NX))
     A[..., R, V] = np.eye(3)
-    A[..., Q, Q] = 0.5 * _omega_matrix(w)
-    A[..., Q, W] = 0.5 * _xi_matrix(x[..., Q])
+    A[..., 6:, 6:] = _attitude_jacobian(x, robot)
+    return A
+
+
+def _attitude_jacobian(x: np.ndarray, robot: RobotModel) -> np.ndarray:
+    """d(q', w')/d(q, w) (..., 7, 7): the attitude's block of df/dx (it depends on q and w only, and
+    nothing else of the state depends on them)."""
+    J = robot.inertia
+    w = x[..., W]
+    A = np.zeros(x.shape[:-1] + (7, 7))
+    A[..., 0:4, 0:4] = 0.5 * _omega_matrix(w)
+    A[..., 0:4, 4:7] = 0.5 * _xi_matrix(x[..., Q])
     # d/dw of -(w x Jw) = -(skew(w) J - skew(J w))
-    A[..., W, W] = -(_skew(w) * J[None, :] - _skew(J * w)) / J[:, None]
+    A[..., 4:7, 4:7] = -(_skew(w) * J[None, :] - _skew(J * w)) / J[:, None]
     return A
 
 
@@ -120,32 +128,43 @@ def discretize(x: np.ndarray, u: np.ndarray, dt: float, robot: RobotModel
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Discrete map and its Jacobians at ``(x, u)``: ``(psi (K,13), Ad (K,13,13), Bd (K,13,6))``.
 
-    ``x_{k+1} ~ psi + Ad (x - x_ref) + Bd (u - u_ref)``.
+    ``x_{k+1} ~ psi + Ad (x - x_ref) + Bd (u - u_ref)``. The Jacobians are block diagonal: the
+    translation's (position and velocity from the force) are RK4's of the double integrator, the same
+    at every knot (``I + h A``, ``h B + h^2/2 A B``); only the attitude's 7 x 7 block (quaternion and
+    rate from the moment) is propagated through the four stages, knot by knot.
     """
     x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-    eye = np.eye(NX)
     h = dt
-    B = _control_jacobian(robot)
     k1 = continuous(x, u, robot)
-    A1 = _state_jacobian(x, robot)
     x2 = x + 0.5 * h * k1
     k2 = continuous(x2, u, robot)
-    A2 = _state_jacobian(x2, robot)
-    dk2x = A2 @ (eye + 0.5 * h * A1)
-    dk2u = A2 @ (0.5 * h * B) + B
     x3 = x + 0.5 * h * k2
     k3 = continuous(x3, u, robot)
-    A3 = _state_jacobian(x3, robot)
-    dk3x = A3 @ (eye + 0.5 * h * dk2x)
-    dk3u = A3 @ (0.5 * h * dk2u) + B
     x4 = x + h * k3
     k4 = continuous(x4, u, robot)
-    A4 = _state_jacobian(x4, robot)
-    dk4x = A4 @ (eye + h * dk3x)
-    dk4u = A4 @ (h * dk3u) + B
     psi = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    Ad = eye + h / 6.0 * (A1 + 2 * dk2x + 2 * dk3x + dk4x)
-    Bd = h / 6.0 * (B + 2 * dk2u + 2 * dk3u + dk4u)
+    eye = np.eye(7)
+    b = np.zeros((7, 3))
+    b[4:7] = np.diag(1.0 / robot.inertia)
+    A1 = _attitude_jacobian(x, robot)
+    A2 = _attitude_jacobian(x2, robot)
+    dk2x = A2 @ (eye + 0.5 * h * A1)
+    dk2u = A2 @ (0.5 * h * b) + b
+    A3 = _attitude_jacobian(x3, robot)
+    dk3x = A3 @ (eye + 0.5 * h * dk2x)
+    dk3u = A3 @ (0.5 * h * dk2u) + b
+    A4 = _attitude_jacobian(x4, robot)
+    dk4x = A4 @ (eye + h * dk3x)
+    dk4u = A4 @ (h * dk3u) + b
+    lead = x.shape[:-1]
+    Ad = np.zeros(lead + (NX, NX))
+    Bd = np.zeros(lead + (NX, NU))
+    Ad[..., 6:, 6:] = eye + h / 6.0 * (A1 + 2 * dk2x + 2 * dk3x + dk4x)
+    Bd[..., 6:, M] = h / 6.0 * (b + 2 * dk2u + 2 * dk3u + dk4u)
+    Ad[..., 0:6, 0:6] = np.eye(6)
+    Ad[..., R, V] = h * np.eye(3)
+    Bd[..., R, F] = 0.5 * h * h / robot.mass * np.eye(3)
+    Bd[..., V, F] = h / robot.mass * np.eye(3)
     return psi, Ad, Bd
 
 
