@@ -44,6 +44,7 @@ class IterationRecord:
     qp_start: str = ""  # where ADMM began this QP: guess | equality (first QP); kept | estimate | newton
     qp_solver: str = "osqp"  # whose solution was taken: osqp, or the fallback (osqp_fallback) after OSQP's cap
     fallback_iterations: int = 0  # the fallback's interior-point iterations on this QP (0: it did not run)
+    coarse: bool = False  # an iteration of the coarse start (on PlanResult.coarse_knots knots), not of the plan's grid
 
 
 @dataclass
@@ -62,6 +63,7 @@ class PlanResult:
     initial_trajectory: Trajectory | None = None
     first_qp_start: str = ""  # where ADMM began the first QP: "equality" (the guess's Newton point) or "guess"
     restart: str = ""  # the guess a stalled plan started again from, and when (scp.gusto); "" when it did not
+    coarse_knots: int = 0  # N of the coarse start the plan began with (scp.gusto); 0 when it had none
     limits: dict[str, float] = field(default_factory=dict)
     robot_radius: float = math.nan
     clearance: float = math.nan
@@ -102,6 +104,7 @@ class PlanResult:
             "initial_guess_x": init.x.tolist() if init is not None else [],
             "first_qp_start": self.first_qp_start,
             "restart": self.restart,
+            "coarse_knots": self.coarse_knots,
             "limits": self.limits,
             "robot_radius": self.robot_radius,
             "clearance": self.clearance,

@@ -51,6 +51,13 @@ def resolve_guess(initial_guess: str | Trajectory | GuessProvider, problem: Plan
         traj, kind = traj
     if not traj.is_finite():
         raise ProblemError("initial_guess", "guess contains NaN or infinite values")
+    return on_grid(traj, kind, problem), kind
+
+
+def on_grid(traj: Trajectory, kind: str, problem: PlanProblem) -> Trajectory:
+    """A guess of ``kind`` on ``problem``'s grid: resampled where its grid differs and, unless it is the
+    cold start, made to agree with the dynamics. Raises ProblemError (field ``initial_guess``) where
+    that fails."""
     if not same_grid(traj, problem):
         try:
             traj = resample(traj, problem)
@@ -60,4 +67,4 @@ def resolve_guess(initial_guess: str | Trajectory | GuessProvider, problem: Plan
         traj = make_consistent(problem, traj)
         if not traj.is_finite():
             raise ProblemError("initial_guess", "the guess could not be made to agree with the dynamics")
-    return traj, kind
+    return traj

@@ -318,6 +318,8 @@ class PlannerNode(Node):
         })
         if result.restart:
             job.values["restart"] = result.restart
+        if result.coarse_knots:
+            job.values["coarse_knots"] = result.coarse_knots
         segment = None
         if code is PlanResponse.SUCCESS and result.trajectory is not None:
             segment = Segment.from_trajectory(result.trajectory, problem.robot, settings.desired_rate)

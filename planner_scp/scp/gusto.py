@@ -58,6 +58,10 @@ the JEM's notch, say) is held there by the linearised keep-outs, no penalty weig
 the flight code failed there after omega_max. Iterations and times count both attempts; ``PlanResult.restart`` says
 when it happened.
 
+With ``coarse_start``, a guess that crosses a keep-out is first solved on a grid ``coarse_factor``
+times coarser (where that grid has at least ``coarse_min_knots`` knots), and the coarse solution, on
+the plan's grid, is its guess (:func:`_coarse_start`); its iterations and time are the plan's.
+
 With ``lazy_trust_region`` the subproblem leaves its trust-region rows out until a solution leaves the
 trust region: a convex QP whose solution satisfies the rows it was solved without is also the solution
 with them, so the plan is the same, and ADMM's iterations are cheaper without a third of the rows; the
@@ -70,7 +74,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -81,7 +85,7 @@ from planner_scp.core.feasibility import FeasibilityReport, check
 from planner_scp.core.problem import PlanProblem
 from planner_scp.core.result import IterationRecord, PlanResult, PlanStatus
 from planner_scp.core.trajectory import Trajectory
-from planner_scp.guesses.resolve import resolve_guess
+from planner_scp.guesses.resolve import on_grid, resolve_guess
 from planner_scp.scp.config import GustoConfig
 from planner_scp.scp.linearization import Linearization, linearize
 from planner_scp.scp.qp.assembly import KEEPOUT_SCALE
@@ -119,11 +123,7 @@ def plan(problem: PlanProblem, config: GustoConfig | None = None, initial_guess:
     Never raises on bad input: returns status ``invalid_input`` with the message instead.
     """
     t_start = time.perf_counter()
-    base = PlanResult(status=PlanStatus.INVALID_INPUT, message="", problem_name=problem.name,
-                      environment=problem.environment.name, limits=problem.limits.to_dict(),
-                      robot_radius=problem.robot_radius, clearance=problem.clearance,
-                      goal_tolerance={"position": problem.goal_position_tolerance,
-                                      "attitude": problem.goal_attitude_tolerance})
+    base = _blank_result(problem)
     try:
         cfg = (config or GustoConfig()).with_overrides(problem.solver_overrides, field_prefix="solver")
         if cfg.osqp_fallback:
@@ -136,7 +136,69 @@ def plan(problem: PlanProblem, config: GustoConfig | None = None, initial_guess:
     base.initial_guess = guess_kind
     base.initial_trajectory = guess
     with blas_threads(cfg.blas_threads):
-        return _gusto(problem, cfg, guess, base, callback, should_stop, t_start)
+        coarse = _coarse_start(problem, cfg, guess, guess_kind, callback, should_stop, t_start)
+        if coarse is None:
+            return _gusto(problem, cfg, guess, base, callback, should_stop, t_start)
+        first, fine_guess = coarse
+        res = _gusto(problem, cfg, guess if fine_guess is None else fine_guess, base, callback, should_stop, t_start)
+        return _after_coarse(res, first)
+
+
+def _blank_result(problem: PlanProblem) -> PlanResult:
+    """A result for ``problem`` with nothing solved yet."""
+    return PlanResult(status=PlanStatus.INVALID_INPUT, message="", problem_name=problem.name,
+                      environment=problem.environment.name, limits=problem.limits.to_dict(),
+                      robot_radius=problem.robot_radius, clearance=problem.clearance,
+                      goal_tolerance={"position": problem.goal_position_tolerance,
+                                      "attitude": problem.goal_attitude_tolerance})
+
+
+def _coarse_start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, kind: str, callback, should_stop,
+                  t_start: float) -> tuple[PlanResult, Trajectory | None] | None:
+    """The coarse start (``GustoConfig.coarse_start``): where the guess crosses a keep-out, the plan on a
+    grid ``coarse_factor`` times coarser over the same horizon, from the guess on that grid; returns its
+    result and the guess it gives the plan (its solution on the plan's grid through the guess path; None
+    where it did not solve), or None where the start does not apply.
+
+    A first QP from a line through a box saturates its keep-out penalty over a long run of knots, which
+    the Newton start resolves knot by knot (or gives up on, leaving ADMM at its iteration cap); on a
+    grid ten times coarser that run is ten times shorter, and the plan's own QPs begin from a path
+    around the box. Its iterations, steps and time count as the plan's."""
+    n_coarse = math.ceil(problem.num_knots / cfg.coarse_factor)
+    if not (cfg.coarse_start and problem.keep_outs and n_coarse >= cfg.coarse_min_knots):
+        return None
+    if _keepout_violation(problem, _signed_distances(problem, guess.x[:, R]))[0] <= cfg.constraint_tolerance:
+        return None
+    coarse_problem = problem.with_knots(n_coarse)
+    try:
+        coarse_guess = on_grid(guess, kind, coarse_problem)
+    except ProblemError:
+        return None
+    marked = None if callback is None else (lambda rec: callback(replace(rec, coarse=True)))
+    first = _gusto(coarse_problem, cfg, coarse_guess, _blank_result(coarse_problem), marked, should_stop, t_start)
+    first.history = [replace(rec, coarse=True) for rec in first.history]
+    fine_guess = None
+    if first.solved and first.trajectory is not None:
+        try:
+            fine_guess = on_grid(first.trajectory, "coarse", problem)
+        except ProblemError:
+            fine_guess = None
+    return first, fine_guess
+
+
+def _after_coarse(res: PlanResult, first: PlanResult) -> PlanResult:
+    """The plan's result with its coarse start's iterations, steps and solver time added (the wall time
+    counts from the plan's start already)."""
+    res.coarse_knots = first.trajectory.num_knots if first.trajectory is not None else 0
+    res.scp_iterations += first.scp_iterations
+    res.qp_iterations += first.qp_iterations
+    res.newton_steps += first.newton_steps
+    res.qp_time_s += first.qp_time_s
+    res.newton_time_s += first.newton_time_s
+    res.history = first.history + res.history
+    res.message += (f" (after a coarse start on {res.coarse_knots} knots: {first.status.value} in "
+                    f"{first.scp_iterations} SCP iterations)")
+    return res
 
 
 @dataclass

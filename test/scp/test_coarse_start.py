@@ -1,0 +1,55 @@
+"""The coarse start (GustoConfig.coarse_start): a guess through a keep-out is first solved on a grid ten
+times coarser, whose solution starts the plan; its iterations count as the plan's."""
+
+from __future__ import annotations
+
+import pytest
+from conftest import make_problem
+
+from planner_scp.core.errors import ProblemError
+from planner_scp.core.feasibility import check
+from planner_scp.core.quaternion import from_axis_angle
+from planner_scp.scp.config import GustoConfig
+from planner_scp.scp.gusto import plan
+
+BOX = ([10.7, -7.2, 4.6], [11.1, -6.8, 5.1])  # across the straight line of the moves below
+
+
+def _through_box(iss, num_knots: int):
+    return make_problem(iss, [10.9, -8.0, 4.85], [10.9, -6.0, 4.85], q1=from_axis_angle([0, 0, 1], 1.0),
+                        obstacles=[BOX], num_knots=num_knots)
+
+
+def test_a_cold_line_through_a_box_is_solved_coarse_first_and_converges_to_the_same_plan(iss):
+    problem = _through_box(iss, 300)
+    seen = []
+    res = plan(problem, GustoConfig(), "cold", callback=seen.append)
+    assert res.solved and check(problem, res.trajectory).feasible
+    assert res.coarse_knots == 30 and res.trajectory.num_knots == 300
+    coarse = [h for h in res.history if h.coarse]
+    assert coarse and res.history[:len(coarse)] == coarse  # the coarse start's iterations come first
+    assert [r.coarse for r in seen] == [h.coarse for h in res.history]  # and reach the callback marked
+    assert res.scp_iterations == len(res.history)
+    assert res.qp_iterations == sum(h.qp_iterations for h in res.history)
+    assert "coarse start on 30 knots" in res.message
+
+    plain = plan(problem, GustoConfig(coarse_start=False), "cold")
+    assert plain.solved and plain.coarse_knots == 0 and not any(h.coarse for h in plain.history)
+    assert res.cost == pytest.approx(plain.cost, rel=1e-3)
+    # the plan's own QPs begin from the coarse path around the box, not from the line through it
+    assert len(res.history) - len(coarse) < plain.scp_iterations
+
+
+def test_no_coarse_start_for_a_guess_clear_of_the_keep_outs_or_a_grid_already_coarse(iss):
+    clear = make_problem(iss, [10.9, -8.0, 4.85], [11.2, -6.8, 5.0], obstacles=[([10.2, -7.6, 4.6], [10.4, -7.2, 5.1])],
+                         num_knots=300)
+    assert plan(clear, GustoConfig(), "cold").coarse_knots == 0
+    small = _through_box(iss, 150)  # 15 coarse knots, under coarse_min_knots
+    assert plan(small, GustoConfig(), "cold").coarse_knots == 0
+    assert plan(small, GustoConfig(coarse_min_knots=10), "cold").coarse_knots == 15
+
+
+@pytest.mark.parametrize("field, value", [("coarse_factor", 1), ("coarse_min_knots", 1)])
+def test_coarse_settings_are_checked(field, value):
+    with pytest.raises(ProblemError, match=field):
+        GustoConfig(**{field: value})
