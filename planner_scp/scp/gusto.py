@@ -140,6 +140,10 @@ def plan(problem: PlanProblem, config: GustoConfig | None = None, initial_guess:
         if coarse is None:
             return _gusto(problem, cfg, guess, base, callback, should_stop, t_start)
         first, fine_guess = coarse
+        if first.status is PlanStatus.CANCELLED:  # no plan on the plan's grid: the guess, as a cancel between iterations leaves it
+            base.status, base.message, base.trajectory = PlanStatus.CANCELLED, "cancelled", guess
+            base.solve_time_s = time.perf_counter() - t_start
+            return _after_coarse(base, first)
         res = _gusto(problem, cfg, guess if fine_guess is None else fine_guess, base, callback, should_stop, t_start)
         return _after_coarse(res, first)
 

@@ -49,6 +49,15 @@ def test_no_coarse_start_for_a_guess_clear_of_the_keep_outs_or_a_grid_already_co
     assert plan(small, GustoConfig(coarse_min_knots=10), "cold").coarse_knots == 15
 
 
+def test_a_plan_cancelled_in_its_coarse_start_stops_there(iss):
+    problem = _through_box(iss, 300)
+    seen = []
+    res = plan(problem, GustoConfig(), "cold", callback=seen.append, should_stop=lambda: len(seen) >= 2)
+    assert res.status.value == "cancelled" and res.coarse_knots == 30
+    assert len(seen) == 2 and all(r.coarse for r in seen)  # nothing ran on the plan's grid
+    assert res.trajectory.num_knots == 300
+
+
 @pytest.mark.parametrize("field, value", [("coarse_factor", 1), ("coarse_min_knots", 1)])
 def test_coarse_settings_are_checked(field, value):
     with pytest.raises(ProblemError, match=field):
