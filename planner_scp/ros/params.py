@@ -160,6 +160,8 @@ SECTIONS: tuple[tuple[str, tuple[ParamSpec, ...]], ...] = (
                   "after an accepted SCP step: the new QP's Newton point is a restart candidate"),
         solver_param("lazy_trust_region", "bool",
                   "leave the trust-region rows out of the QP until a solution leaves the trust region"),
+        solver_param("coarse_start", "bool",
+                  "a guess that crosses a keep-out is first solved on a grid ten times coarser (at least 20 knots)"),
     )),
     ("discretisation and horizon", (
         ParamSpec("num_knots", 100, "int", "N, the number of time intervals; 0 = ceil(horizon / time_step_s)",
