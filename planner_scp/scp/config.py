@@ -120,16 +120,18 @@ class WarmStartSettings:
     equality_start: bool = True  # first QP: the guess's Newton point is a start candidate (qp.newton_start)
     equality_start_max_knots: int = 2000  # ...where N <= this
     newton_restart: bool = True  # after an accepted step: the new QP's Newton point is a restart candidate
-    # coarse start: a guess that crosses a keep-out is first solved on a grid coarse_factor times coarser
-    # (same horizon), where that grid has at least coarse_min_knots knots; its solution, resampled, is the
-    # plan's guess (scp.gusto)
+    # coarse start: a guess with at least coarse_min_inside knots inside the keep-outs (closer than the
+    # safe distance) is first solved on a grid coarse_factor times coarser (same horizon), where that grid
+    # has at least coarse_min_knots knots; its solution, resampled, is the plan's guess (scp.gusto)
     coarse_start: bool = True
     coarse_factor: int = 10
     coarse_min_knots: int = 20
+    coarse_min_inside: int = 100
 
     def __post_init__(self) -> None:
         _check(self, {"equality_start_max_knots": self.equality_start_max_knots >= 0,
-                      "coarse_factor": self.coarse_factor >= 2, "coarse_min_knots": self.coarse_min_knots >= 2})
+                      "coarse_factor": self.coarse_factor >= 2, "coarse_min_knots": self.coarse_min_knots >= 2,
+                      "coarse_min_inside": self.coarse_min_inside >= 1})
 
 
 #: the parts of GustoConfig: attribute name -> (part class, prefix of its fields' flat names)

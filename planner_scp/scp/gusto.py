@@ -58,8 +58,9 @@ the JEM's notch, say) is held there by the linearised keep-outs, no penalty weig
 the flight code failed there after omega_max. Iterations and times count both attempts; ``PlanResult.restart`` says
 when it happened.
 
-With ``coarse_start``, a guess that crosses a keep-out is first solved on a grid ``coarse_factor``
-times coarser (where that grid has at least ``coarse_min_knots`` knots), and the coarse solution, on
+With ``coarse_start``, a guess with ``coarse_min_inside`` knots or more inside the keep-outs is first
+solved on a grid ``coarse_factor`` times coarser (where that grid has at least ``coarse_min_knots``
+knots), and the coarse solution, on
 the plan's grid, is its guess (:func:`_coarse_start`); its iterations and time are the plan's.
 
 With ``lazy_trust_region`` the subproblem leaves its trust-region rows out until a solution leaves the
@@ -159,19 +160,23 @@ def _blank_result(problem: PlanProblem) -> PlanResult:
 
 def _coarse_start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, kind: str, callback, should_stop,
                   t_start: float) -> tuple[PlanResult, Trajectory | None] | None:
-    """The coarse start (``GustoConfig.coarse_start``): where the guess crosses a keep-out, the plan on a
-    grid ``coarse_factor`` times coarser over the same horizon, from the guess on that grid; returns its
-    result and the guess it gives the plan (its solution on the plan's grid through the guess path; None
-    where it did not solve), or None where the start does not apply.
+    """The coarse start (``GustoConfig.coarse_start``): where at least ``coarse_min_inside`` of the guess's
+    knots are inside the keep-outs, the plan on a grid ``coarse_factor`` times coarser over the same
+    horizon, from the guess on that grid; returns its result and the guess it gives the plan (its
+    solution on the plan's grid through the guess path; None where it did not solve), or None where
+    the start does not apply.
 
     A first QP from a line through a box saturates its keep-out penalty over a long run of knots, which
     the Newton start resolves knot by knot (or gives up on, leaving ADMM at its iteration cap); on a
     grid ten times coarser that run is ten times shorter, and the plan's own QPs begin from a path
-    around the box. Its iterations, steps and time count as the plan's."""
+    around the box. A guess that only grazes a box (a short run) is cheaper to start from as it is: the
+    coarse plan costs a few iterations of its own and the plan one or two more. Its iterations, steps
+    and time count as the plan's."""
     n_coarse = math.ceil(problem.num_knots / cfg.coarse_factor)
     if not (cfg.coarse_start and problem.keep_outs and n_coarse >= cfg.coarse_min_knots):
         return None
-    if _keepout_violation(problem, _signed_distances(problem, guess.x[:, R]))[0] <= cfg.constraint_tolerance:
+    violations = _keepout_violation(problem, _signed_distances(problem, guess.x[:, R]))[1]
+    if np.count_nonzero(violations.max(axis=1) > cfg.constraint_tolerance) < cfg.coarse_min_inside:
         return None
     coarse_problem = problem.with_knots(n_coarse)
     try:

@@ -1,5 +1,5 @@
-"""The coarse start (GustoConfig.coarse_start): a guess through a keep-out is first solved on a grid ten
-times coarser, whose solution starts the plan; its iterations count as the plan's."""
+"""The coarse start (GustoConfig.coarse_start): a guess with a long run of knots inside a keep-out is first
+solved on a grid ten times coarser, whose solution starts the plan; its iterations count as the plan's."""
 
 from __future__ import annotations
 
@@ -40,13 +40,16 @@ def test_a_cold_line_through_a_box_is_solved_coarse_first_and_converges_to_the_s
     assert len(res.history) - len(coarse) < plain.scp_iterations
 
 
-def test_no_coarse_start_for_a_guess_clear_of_the_keep_outs_or_a_grid_already_coarse(iss):
+def test_no_coarse_start_for_a_guess_clear_of_the_keep_outs_a_short_run_inside_or_a_grid_already_coarse(iss):
     clear = make_problem(iss, [10.9, -8.0, 4.85], [11.2, -6.8, 5.0], obstacles=[([10.2, -7.6, 4.6], [10.4, -7.2, 5.1])],
                          num_knots=300)
     assert plan(clear, GustoConfig(), "cold").coarse_knots == 0
-    small = _through_box(iss, 150)  # 15 coarse knots, under coarse_min_knots
+    through = _through_box(iss, 300)  # about half of the line's 300 knots are inside the inflated box
+    assert plan(through, GustoConfig(coarse_min_inside=200), "cold").coarse_knots == 0
+    small = _through_box(iss, 150)  # 15 coarse knots, under coarse_min_knots; about 75 knots inside
     assert plan(small, GustoConfig(), "cold").coarse_knots == 0
-    assert plan(small, GustoConfig(coarse_min_knots=10), "cold").coarse_knots == 15
+    assert plan(small, GustoConfig(coarse_min_knots=10), "cold").coarse_knots == 0
+    assert plan(small, GustoConfig(coarse_min_knots=10, coarse_min_inside=50), "cold").coarse_knots == 15
 
 
 def test_a_plan_cancelled_in_its_coarse_start_stops_there(iss):
@@ -58,7 +61,7 @@ def test_a_plan_cancelled_in_its_coarse_start_stops_there(iss):
     assert res.trajectory.num_knots == 300
 
 
-@pytest.mark.parametrize("field, value", [("coarse_factor", 1), ("coarse_min_knots", 1)])
+@pytest.mark.parametrize("field, value", [("coarse_factor", 1), ("coarse_min_knots", 1), ("coarse_min_inside", 0)])
 def test_coarse_settings_are_checked(field, value):
     with pytest.raises(ProblemError, match=field):
         GustoConfig(**{field: value})
