@@ -52,7 +52,7 @@ DOCUMENTED: dict[str, tuple] = {
     "osqp_fallback": ("string", ("", "clarabel")),
     "convergence_tolerance": ("double", 0.0, 10.0, True, ()),
     "dual_warm_start": ("bool",), "dual_restart": ("bool",), "equality_start": ("bool",),
-    "newton_restart": ("bool",), "lazy_trust_region": ("bool",),
+    "newton_restart": ("bool",), "lazy_trust_region": ("bool",), "coarse_start": ("bool",),
     "equality_start_max_knots": ("int", 0, 1_000_000, False, ()),
     "num_knots": ("int", 4, 2000, False, (0,)),
     "time_step_s": ("double", 0.0, 10.0, True, ()),
