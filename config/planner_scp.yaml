@@ -20,7 +20,7 @@ planner_scp:
     equality_start_max_knots: 2000  # equality_start applies where N is at most this
     newton_restart: true            # after an accepted SCP step: the new QP's Newton point is a restart candidate
     lazy_trust_region: true         # leave the trust-region rows out of the QP until a solution leaves the trust region
-    coarse_start: true              # a guess with 100 knots or more inside the keep-outs is first solved on a grid ten times coarser (at least 20 knots)
+    coarse_start: true              # a guess with 100 knots or more inside the keep-outs is first solved on a grid ten times coarser (at least 40 knots)
     # discretisation and horizon
     num_knots: 100                  # N, the number of time intervals; 0 = ceil(horizon / time_step_s)
     time_step_s: 0.2                # time step used when num_knots is 0, s

@@ -15,6 +15,19 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 
+def _accepts_upper() -> bool:
+    """Whether this qdldl takes ``upper=True`` (a matrix given as its upper triangle, not triangled again)."""
+    try:
+        qdldl.Solver(sp.eye(1, format="csc"), upper=True)
+    except TypeError:
+        return False
+    return True
+
+
+#: keyword arguments of qdldl's Solver and update for a matrix given as its upper triangle
+_UPPER = {"upper": True} if _accepts_upper() else {}
+
+
 class _QdldlFactor:
     """QDLDL's factorisation with ``solve(vector)`` (SuperLU's interface); ``solver``: one of the same
     pattern to refactorise numerically (its ordering and symbolic factorisation are kept)."""
@@ -22,9 +35,9 @@ class _QdldlFactor:
     def __init__(self, upper: sp.csc_matrix, solver: qdldl.Solver | None = None) -> None:
         self.refactorised = solver is not None  # numerically, with the ordering of ``solver``
         if solver is None:
-            solver = qdldl.Solver(upper, upper=True)
+            solver = qdldl.Solver(upper, **_UPPER)
         else:
-            solver.update(upper, upper=True)
+            solver.update(upper, **_UPPER)
         self._solver = solver
         self.pattern = (upper.indptr, upper.indices)
 

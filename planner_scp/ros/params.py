@@ -161,7 +161,7 @@ SECTIONS: tuple[tuple[str, tuple[ParamSpec, ...]], ...] = (
         solver_param("lazy_trust_region", "bool",
                   "leave the trust-region rows out of the QP until a solution leaves the trust region"),
         solver_param("coarse_start", "bool",
-                  "a guess with 100 knots or more inside the keep-outs is first solved on a grid ten times coarser (at least 20 knots)"),
+                  "a guess with 100 knots or more inside the keep-outs is first solved on a grid ten times coarser (at least 40 knots)"),
     )),
     ("discretisation and horizon", (
         ParamSpec("num_knots", 100, "int", "N, the number of time intervals; 0 = ceil(horizon / time_step_s)",

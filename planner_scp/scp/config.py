@@ -125,7 +125,7 @@ class WarmStartSettings:
     # has at least coarse_min_knots knots; its solution, resampled, is the plan's guess (scp.gusto)
     coarse_start: bool = True
     coarse_factor: int = 10
-    coarse_min_knots: int = 20
+    coarse_min_knots: int = 40
     coarse_min_inside: int = 100
 
     def __post_init__(self) -> None:

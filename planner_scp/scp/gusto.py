@@ -60,8 +60,9 @@ when it happened.
 
 With ``coarse_start``, a guess with ``coarse_min_inside`` knots or more inside the keep-outs is first
 solved on a grid ``coarse_factor`` times coarser (where that grid has at least ``coarse_min_knots``
-knots), and the coarse solution, on
-the plan's grid, is its guess (:func:`_coarse_start`); its iterations and time are the plan's.
+knots), with half of ``max_iterations``, and the coarse solution, on the plan's grid, is its guess
+for the iterations left (:func:`_coarse_start`); its iterations and time are the plan's, and the
+stall restart is once per stage.
 
 With ``lazy_trust_region`` the subproblem leaves its trust-region rows out until a solution leaves the
 trust region: a convex QP whose solution satisfies the rows it was solved without is also the solution
@@ -140,13 +141,55 @@ def plan(problem: PlanProblem, config: GustoConfig | None = None, initial_guess:
         coarse = _coarse_start(problem, cfg, guess, guess_kind, callback, should_stop, t_start)
         if coarse is None:
             return _gusto(problem, cfg, guess, base, callback, should_stop, t_start)
-        first, fine_guess = coarse
-        if first.status is PlanStatus.CANCELLED:  # no plan on the plan's grid: the guess, as a cancel between iterations leaves it
-            base.status, base.message, base.trajectory = PlanStatus.CANCELLED, "cancelled", guess
-            base.solve_time_s = time.perf_counter() - t_start
-            return _after_coarse(base, first)
-        res = _gusto(problem, cfg, guess if fine_guess is None else fine_guess, base, callback, should_stop, t_start)
-        return _after_coarse(res, first)
+        return _after_coarse(problem, cfg, base, guess, coarse, callback, should_stop, t_start)
+
+
+def _after_coarse(problem: PlanProblem, cfg: GustoConfig, base: PlanResult, guess: Trajectory,
+                  coarse: tuple[PlanResult, Trajectory | None], callback, should_stop, t_start: float) -> PlanResult:
+    """The plan after its coarse start, from the coarse solution (or its own guess where there is none),
+    with the iterations ``max_iterations`` leaves; unless the coarse start was cancelled or used up the
+    time limit, which end the plan there with that guess as its trajectory. Iteration numbers go on
+    from the coarse start's, and its iterations, steps and solver time are added to the plan's."""
+    first, fine_guess = coarse
+    start = guess if fine_guess is None else fine_guess
+    if should_stop is not None and should_stop():
+        res = _unplanned(problem, cfg, base, start, PlanStatus.CANCELLED, "cancelled", t_start)
+    elif cfg.time_limit_s and time.perf_counter() - t_start > cfg.time_limit_s:
+        res = _unplanned(problem, cfg, base, start, PlanStatus.MAX_ITERATIONS,
+                         f"time limit {cfg.time_limit_s:g} s reached in the coarse start", t_start)
+    else:
+        offset = first.scp_iterations
+        renumbered = None if callback is None else (lambda rec: callback(replace(rec, iteration=rec.iteration + offset)))
+        fine_cfg = cfg.with_overrides({"max_iterations": cfg.max_iterations - offset})
+        res = _gusto(problem, fine_cfg, start, base, renumbered, should_stop, t_start)
+        res.history = [replace(rec, iteration=rec.iteration + offset) for rec in res.history]
+    if fine_guess is not None:
+        res.message = res.message.replace("the trajectory is the initial guess",
+                                          "the trajectory is the coarse start's on the plan's grid")
+    res.coarse_knots = first.trajectory.num_knots if first.trajectory is not None else 0
+    res.scp_iterations += first.scp_iterations
+    res.qp_iterations += first.qp_iterations
+    res.newton_steps += first.newton_steps
+    res.qp_time_s += first.qp_time_s
+    res.newton_time_s += first.newton_time_s
+    res.history = first.history + res.history
+    if first.restart:
+        res.restart = f"coarse start: {first.restart}" + (f"; {res.restart}" if res.restart else "")
+    res.message += (f"; first a coarse start on {res.coarse_knots} knots: {first.status.value} in "
+                    f"{first.scp_iterations} SCP iterations")
+    return res
+
+
+def _unplanned(problem: PlanProblem, cfg: GustoConfig, res: PlanResult, traj: Trajectory, status: PlanStatus,
+               message: str, t_start: float) -> PlanResult:
+    """``res`` ended before any SCP iteration on the plan's grid, with ``traj`` as its trajectory."""
+    res.trajectory = Trajectory(t=problem.times, x=unit_quaternions(traj.x), u=traj.u)
+    res.cost = control_cost(problem, traj.u)
+    if cfg.check_feasibility:
+        res.violations = check(problem, res.trajectory).violations
+    res.status, res.message = status, message
+    res.solve_time_s = time.perf_counter() - t_start
+    return res
 
 
 def _blank_result(problem: PlanProblem) -> PlanResult:
@@ -162,9 +205,10 @@ def _coarse_start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, kin
                   t_start: float) -> tuple[PlanResult, Trajectory | None] | None:
     """The coarse start (``GustoConfig.coarse_start``): where at least ``coarse_min_inside`` of the guess's
     knots are inside the keep-outs, the plan on a grid ``coarse_factor`` times coarser over the same
-    horizon, from the guess on that grid; returns its result and the guess it gives the plan (its
-    solution on the plan's grid through the guess path; None where it did not solve), or None where
-    the start does not apply.
+    horizon, from the guess on that grid, with half of ``max_iterations``; returns its result and the
+    guess it gives the plan (its last reference on the plan's grid through the guess path, where it
+    solved or ran out of iterations after accepted steps; else None), or None where the start does
+    not apply.
 
     A first QP from a line through a box saturates its keep-out penalty over a long run of knots, which
     the Newton start resolves knot by knot (or gives up on, leaving ADMM at its iteration cap); on a
@@ -173,7 +217,7 @@ def _coarse_start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, kin
     coarse plan costs a few iterations of its own and the plan one or two more. Its iterations, steps
     and time count as the plan's."""
     n_coarse = math.ceil(problem.num_knots / cfg.coarse_factor)
-    if not (cfg.coarse_start and problem.keep_outs and n_coarse >= cfg.coarse_min_knots):
+    if not (cfg.coarse_start and problem.keep_outs and n_coarse >= cfg.coarse_min_knots and cfg.max_iterations >= 2):
         return None
     violations = _keepout_violation(problem, _signed_distances(problem, guess.x[:, R]))[1]
     if np.count_nonzero(violations.max(axis=1) > cfg.constraint_tolerance) < cfg.coarse_min_inside:
@@ -184,30 +228,20 @@ def _coarse_start(problem: PlanProblem, cfg: GustoConfig, guess: Trajectory, kin
     except ProblemError:
         return None
     marked = None if callback is None else (lambda rec: callback(replace(rec, coarse=True)))
-    first = _gusto(coarse_problem, cfg, coarse_guess, _blank_result(coarse_problem), marked, should_stop, t_start)
+    blank = _blank_result(coarse_problem)
+    blank.initial_guess = kind  # a stall restart from the plan's own kind of guess is no restart
+    coarse_cfg = cfg.with_overrides({"max_iterations": cfg.max_iterations // 2})
+    first = _gusto(coarse_problem, coarse_cfg, coarse_guess, blank, marked, should_stop, t_start)
     first.history = [replace(rec, coarse=True) for rec in first.history]
     fine_guess = None
-    if first.solved and first.trajectory is not None:
+    # a coarse plan that ran out of iterations after accepted steps is still nearer than the guess
+    progressed = first.status is PlanStatus.MAX_ITERATIONS and any(rec.accepted for rec in first.history)
+    if (first.solved or progressed) and first.trajectory is not None:
         try:
             fine_guess = on_grid(first.trajectory, "coarse", problem)
         except ProblemError:
             fine_guess = None
     return first, fine_guess
-
-
-def _after_coarse(res: PlanResult, first: PlanResult) -> PlanResult:
-    """The plan's result with its coarse start's iterations, steps and solver time added (the wall time
-    counts from the plan's start already)."""
-    res.coarse_knots = first.trajectory.num_knots if first.trajectory is not None else 0
-    res.scp_iterations += first.scp_iterations
-    res.qp_iterations += first.qp_iterations
-    res.newton_steps += first.newton_steps
-    res.qp_time_s += first.qp_time_s
-    res.newton_time_s += first.newton_time_s
-    res.history = first.history + res.history
-    res.message += (f" (after a coarse start on {res.coarse_knots} knots: {first.status.value} in "
-                    f"{first.scp_iterations} SCP iterations)")
-    return res
 
 
 @dataclass

@@ -216,6 +216,31 @@ def test_bordered_kkt_solves_solve_the_unregularised_system(name, request):
     assert system.base is first  # the later set reused the first set's factorisation
 
 
+def test_a_step_direction_from_a_rows_border_column_is_the_direction_solved(iss_obstacle):
+    """HeldRowKKT.solve with ``row_multiple=(p, c)`` (the right-hand side c times row p of A, targets zero)
+    takes its base solve from p's cached border column: the same direction as the plain solve, for a row
+    outside the factorised set and for one in it but dropped now, either sign."""
+    from planner_scp.scp.qp.kkt import HeldRowKKT
+
+    qp, _ = _subproblem(iss_obstacle, cold_guess(iss_obstacle))
+    a = sp.csr_matrix(qp.matrix())
+    hessian = qp.values.P.diagonal() + PROXIMAL
+    fixed = np.flatnonzero((qp.values.u - qp.values.l) <= 1e-12 * (1.0 + np.abs(qp.values.l)))
+    ball = np.arange(qp.layout.row_blocks["goal_ball"].start, qp.layout.row_blocks["goal_ball"].stop)
+    first = np.union1d(fixed, ball[:3])
+    later = np.union1d(fixed, ball[1:3])  # ball[0] is in the factorised set but dropped
+    system = HeldRowKKT(hessian, a, REGULARISATION)
+    system.solve(first, np.zeros(a.shape[1]), np.zeros(first.size))
+    for rows, p in ((first, int(ball[7])), (later, int(ball[0])), (later, int(ball[9]))):
+        for c in (1.0, -1.0):
+            a_p = a[p].toarray().ravel()
+            plain = system.solve(rows, c * a_p, np.zeros(rows.size), refinement=0)
+            cached = system.solve(rows, c * a_p, np.zeros(rows.size), refinement=0, row_multiple=(p, c))
+            for u, v in zip(plain, cached, strict=True):
+                assert np.allclose(u, v, rtol=1e-12, atol=1e-14 * max(1.0, np.max(np.abs(u))))
+    assert system.base is first
+
+
 def test_lazy_trust_region_gives_the_plan_the_trust_region_rows_give(iss_obstacle, iss_rotation):
     """Without the trust-region rows the subproblem is the same wherever its solution stays in the region;
     a plan whose solution leaves it (a small Delta_0) switches to the rows and matches the plan with them."""
