@@ -144,8 +144,7 @@ def discretize(x: np.ndarray, u: np.ndarray, dt: float, robot: RobotModel
     k4 = continuous(x4, u, robot)
     psi = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     eye = np.eye(7)
-    b = np.zeros((7, 3))
-    b[4:7] = np.diag(1.0 / robot.inertia)
+    b = _control_jacobian(robot)[6:, M]  # d(q', w')/dM
     A1 = _attitude_jacobian(x, robot)
     A2 = _attitude_jacobian(x2, robot)
     dk2x = A2 @ (eye + 0.5 * h * A1)

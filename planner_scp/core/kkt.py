@@ -63,16 +63,13 @@ def factorise(hessian_diag: np.ndarray, a_held: sp.csr_matrix, regularisation: f
         return spla.splu(kkt_matrix(hessian_diag, a_held, regularisation))
 
 
-def kkt_product(hessian_diag: np.ndarray, a_held: sp.csr_matrix, w: np.ndarray, regularisation: float = 0.0) -> np.ndarray:
-    """``[[diag(h), A^T], [A, -reg I]] @ w`` without assembling the matrix (what iterative refinement
-    needs; ``regularisation`` 0: the unregularised system)."""
+def kkt_product(hessian_diag: np.ndarray, a_held: sp.csr_matrix, w: np.ndarray) -> np.ndarray:
+    """The unregularised ``[[diag(h), A^T], [A, 0]] @ w`` without assembling the matrix (what iterative
+    refinement towards the unregularised system needs)."""
     n = hessian_diag.size
-    top, bottom = w[:n], w[n:]
     out = np.empty_like(w)
-    out[:n] = hessian_diag * top + a_held.T @ bottom
-    out[n:] = a_held @ top
-    if regularisation:
-        out[n:] -= regularisation * bottom
+    out[:n] = hessian_diag * w[:n] + a_held.T @ w[n:]
+    out[n:] = a_held @ w[:n]
     return out
 
 

@@ -77,6 +77,15 @@ class PlanResult:
     def solved(self) -> bool:
         return self.status is PlanStatus.SOLVED
 
+    def add_work(self, other: PlanResult) -> None:
+        """Count ``other``'s iterations, Newton steps and solver times as this plan's too (a stage or an
+        attempt of the same plan; the wall time is the caller's to add where it is not counted already)."""
+        self.scp_iterations += other.scp_iterations
+        self.qp_iterations += other.qp_iterations
+        self.newton_steps += other.newton_steps
+        self.qp_time_s += other.qp_time_s
+        self.newton_time_s += other.newton_time_s
+
     @property
     def overhead_time_s(self) -> float:
         """Wall time outside OSQP and the Newton starts: linearisation, guess path, checks, Python."""

@@ -350,8 +350,8 @@ class PlannerNode(Node):
             job.values["zone_replan"] = why
             again = plan(full, config, initial_guess=result.trajectory,
                          callback=lambda rec: self._on_iteration(job, rec), should_stop=lambda: job.stop_requested)
-            for key in ("scp_iterations", "qp_iterations", "newton_steps", "solve_time_s", "qp_time_s", "newton_time_s"):
-                setattr(again, key, getattr(again, key) + getattr(result, key))
+            again.add_work(result)
+            again.solve_time_s += result.solve_time_s
             again.coarse_knots = again.coarse_knots or result.coarse_knots
             again.initial_guess, again.initial_trajectory = result.initial_guess, result.initial_trajectory
             job.values["zone_keep_outs"] = len(full.zone_keepouts)

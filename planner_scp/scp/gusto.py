@@ -167,11 +167,7 @@ def _after_coarse(problem: PlanProblem, cfg: GustoConfig, base: PlanResult, gues
         res.message = res.message.replace("the trajectory is the initial guess",
                                           "the trajectory is the coarse start's on the plan's grid")
     res.coarse_knots = first.trajectory.num_knots if first.trajectory is not None else 0
-    res.scp_iterations += first.scp_iterations
-    res.qp_iterations += first.qp_iterations
-    res.newton_steps += first.newton_steps
-    res.qp_time_s += first.qp_time_s
-    res.newton_time_s += first.newton_time_s
+    res.add_work(first)
     res.history = first.history + res.history
     if first.restart:
         res.restart = f"coarse start: {first.restart}" + (f"; {res.restart}" if res.restart else "")

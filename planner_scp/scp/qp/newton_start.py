@@ -157,7 +157,7 @@ class DualActiveSet:
         change = float(a_p @ dz)
         if abs(change) <= UNREFINED_DEPENDENT:
             # perhaps a row dependent on the working set, which the regularisation hides: refine to tell
-            out = self._solve(-sign * a_p, np.zeros(rows.size), refinement=1)
+            out = self._solve(-sign * a_p, np.zeros(rows.size), refinement=1, row_multiple=(p, -float(sign)))
             if out is None:
                 return False
             dz, dy = out
