@@ -289,3 +289,29 @@ def test_a_stalled_plan_names_its_restart_in_the_status():
         assert st["restart"].startswith("geometric after SCP iteration "), st
         ok = h.status(h.send([START, GOAL]), timeout_s=30)  # a move this side of the wall: no restart
         assert ok["response_name"] == "SUCCESS" and "restart" not in ok, ok
+
+
+def test_a_plan_through_a_virtual_obstacle_on_a_fine_grid_reports_its_coarse_start():
+    """The node's plan status carries ``coarse_knots`` where the plan began on the coarse grid (a cold
+    line through a box at N = 400: scp.gusto's coarse start), and its counts include that start's."""
+    from visualization_msgs.msg import MarkerArray
+
+    from planner_scp.core.problem import Box
+    from planner_scp.files.resources import config_dir
+    from planner_scp.files.zones import load_zone_file
+    from planner_scp.ros.interface import ZONES_TOPIC
+    from planner_scp.ros.qos import LATCHED
+
+    iss = load_zone_file(config_dir() / "zones" / "iss.yaml")
+    box = Box(np.array([11.05, -6.6, 4.95]), np.array([11.25, -6.4, 5.15]))  # across the START -> FAR_GOAL line
+    with hard_timeout(150), reserve_domain_id() as lease, RosRuntime(domain_id=lease.domain_id) as rt:
+        h = Harness(rt, num_knots=400, initial_guess="cold")
+        pub = h.client.create_publisher(MarkerArray, ZONES_TOPIC, LATCHED)
+        pub.publish(rc.zones_to_markers(iss.keep_in, iss.keep_out, rc.ns_to_stamp(1), obstacles=[box]))
+        wait_for(lambda: h.node.zones.obstacles, 10.0, "the zones with the box")
+        st = h.status(h.send([START, FAR_GOAL]), timeout_s=60)
+        assert st["response_name"] == "SUCCESS" and st["coarse_knots"] == "40", st
+        assert int(st["scp_iterations"]) >= 2 and int(st["qp_iterations"]) >= int(st["scp_iterations"]), st
+        assert [r.successful for r in h.set_parameters(coarse_start=False)] == [True]
+        off = h.status(h.send([START, FAR_GOAL]), timeout_s=60)
+        assert off["response_name"] == "SUCCESS" and "coarse_knots" not in off, off
